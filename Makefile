@@ -1,0 +1,20 @@
+# pneumatic_axis: the README's commands. Each target does the set-up it needs (idempotent).
+SHELL := /bin/bash
+RUN := bash tools/with_env.sh
+
+.PHONY: setup build test demo bench clean
+
+setup build:
+	@bash tools/setup.sh
+
+test: setup
+	@$(RUN) python -m pytest $(PYTEST_ARGS)
+
+demo: setup
+	@$(RUN) bash tools/demo.sh
+
+bench: setup
+	@$(RUN) ros2 run pneumatic_eval bench $(BENCH_ARGS)
+
+clean:
+	rm -rf build install log

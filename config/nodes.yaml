@@ -1,0 +1,88 @@
+# Settings of each node (not physics: that is config/axis.yaml). ROS 2 parameter-file format.
+# Every node reads both files by default; `--ros-args --params-file FILE` or `-p name:=value`
+# override single values.
+plant_node:
+  ros__parameters:
+    rate_hz: 1000.0              # sample rate, Hz
+    clock_mode: realtime         # realtime | lockstep
+    command_timeout: 0.005       # s: a command older than this sets the valve to 0 V
+    duration: 0.0                # s of (simulated) time to run, 0 = until stopped
+    diagnostics_period: 0.5      # s (wall clock) between /diagnostics messages
+    lockstep_timeout: 10.0       # s (wall clock) to wait for the command answering a sample
+    lockstep_resend_period: 0.1  # s (wall clock) between re-sends of an unanswered sample
+    lockstep_subscribers: 1      # in lockstep, wait until this many nodes subscribe to state
+
+reference_node:
+  ros__parameters:
+    profile: sine                # sine | hold | steps
+    sine_amplitude: 0.15         # m (paper)
+    sine_frequency: 1.0          # Hz (paper)
+    sine_bias: 0.25              # m (paper)
+    hold_position: 0.25          # m
+    step_positions: [0.25, 0.35, 0.15, 0.25]  # m, targets in order
+    step_dwell: 1.0              # s spent at each target, including the blend
+    step_blend: 0.3              # s of septic (7th-order) blend between targets
+    sample_period: 0.001         # s between trajectory points
+    horizon: 0.2                 # s of trajectory in each message
+    publish_period: 0.05         # s between messages (simulated time in lockstep)
+
+pid_node:
+  ros__parameters:
+    # Eq. (8) with the paper's gains. gains_unit: conductance means p, i, d are the paper's
+    # numbers (u in m^3/(s Pa) per metre of error); the node converts them to volts through
+    # valve.conductance_max, as the plant converts volts back (docs/controllers.md).
+    gains_unit: conductance      # conductance | volt
+    p: 2.5e-6
+    i: 1.8e-7
+    d: 2.5e-7
+    i_clamp_min: 0.0             # both 0: no integral clamp (paper)
+    i_clamp_max: 0.0
+    u_clamp_min: -10.0           # V
+    u_clamp_max: 10.0            # V
+    antiwindup_strategy: none    # none | back_calculation | conditional_integration
+    tracking_time_constant: 0.0  # s, back_calculation; 0 = sqrt(Ti*Td) or Ti
+    derivative_on_measurement: false
+    derivative_filter_time_constant: 0.0  # s, first-order filter of the D term, 0 = none
+    error_deadband: 0.0          # m
+
+fl_node:
+  ros__parameters:
+    # Eqs. (9)-(16). Gains from the poles (paper: -6, -100, -100 -> 206, 11200, 60000), or
+    # set k_a, k_v, k_y directly (all three non-zero) to override the poles.
+    poles: [-6.0, -100.0, -100.0]
+    k_a: 0.0
+    k_v: 0.0
+    k_y: 0.0
+    beta_min_fraction: 0.01      # beta is kept >= this fraction of beta at mid-stroke, mid-pressure
+    u_clamp_min: -10.0           # V
+    u_clamp_max: 10.0            # V
+
+smc_node:
+  ros__parameters:
+    # Eqs. (17)-(22), the paper's tuning; n0, d1, d2 are the nominal model of its ref. [2].
+    lambda: 150.0                # 1/s
+    k_s: 25.0                    # V, switching gain
+    phi: 4.0                     # m/s^2, boundary layer width of S
+    n0: 926.8                    # m/(s^3 V)
+    d1: 405.8                    # 1/s^2
+    d2: 17.27                    # 1/s
+    u_clamp_min: -10.0           # V
+    u_clamp_max: 10.0            # V
+
+# Settings every controller node has.
+/**:
+  ros__parameters:
+    controller:
+      stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait
+      sync_timeout: 0.002          # s (wall clock, realtime): a sample whose parts are not all in
+      velocity_source: measured    # measured | estimated (from position, for rigs without velocity)
+      velocity_filter_cutoff: 50.0 # Hz, estimated velocity: first-order filtered difference
+      diagnostics_decimation: 10   # publish internal terms every N-th sample
+
+evaluator_node:
+  ros__parameters:
+    output: ""                   # bag directory; "" = runs/<date>_<time>
+    duration: 0.0                # s of trial; 0 = until stopped
+    compression: zstd            # zstd | lz4 | none
+    chunk_size: 1048576          # bytes of uncompressed messages per chunk
+    metrics_period: 0.5          # s (wall clock) between published metrics

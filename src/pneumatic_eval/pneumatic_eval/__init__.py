@@ -1,0 +1,1 @@
+"""Evaluator for the pneumatic axis: MCAP recording, the index I(e,u), offline analysis and the paper comparison."""

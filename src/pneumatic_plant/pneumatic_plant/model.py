@@ -1,0 +1,263 @@
+"""The servo-pneumatic axis of Weist & Arteaga, eqs. (2)-(7), as plain Python.
+
+State ``x = (y, dy, p1, p2)`` (eq. 1): piston position in m, velocity in m/s, and the
+absolute pressures of chambers 1 and 2 in Pa. Input: the valve voltage in V, mapped to
+the paper's control signal ``u`` (an effective sonic conductance, m^3/(s Pa)) by
+``u = C_max * V / voltage_max`` (:func:`voltage_to_conductance`).
+
+    dy/dt  = dy                                                              (2)
+    d2y/dt2 = (A1 p1 - A2 p2 - (A1 - A2) p_atm - F_fric(dy) - F_stop(y, dy)) / M   (3)
+    dp1/dt = gamma / (V10 + A1 y)       * (R T m1 - A1 dy p1)                (4)
+    dp2/dt = gamma / (V20 + A2 (L - y)) * (R T m2 + A2 dy p2)                (5)
+    m1, m2: ISO 6358 orifice flows through the valve, positive into the chamber (6), (7)
+
+For u > 0 the valve connects chamber 1 to supply and chamber 2 to exhaust; for u < 0 the
+other way round. docs/model.md gives each interpretation of the printed equations.
+"""
+import math
+from dataclasses import dataclass, fields
+
+from .params import ConfigError, require
+
+#: Field name -> ROS parameter name, for every physical parameter (config/axis.yaml).
+PARAMETER_NAMES = {}
+
+@dataclass(frozen=True)
+class AxisParameters:
+    """Physical parameters of the axis, SI units; see config/axis.yaml for each."""
+
+    piston_area_1: float            # A1, m^2
+    piston_area_2: float            # A2, m^2
+    mass: float                     # M, kg
+    atmospheric_pressure: float     # p_atm, Pa
+    viscous_friction: float         # B, N s/m
+    coulomb_friction: float         # N
+    stribeck_friction: float        # N (peak above Coulomb)
+    stribeck_velocity: float        # m/s
+    friction_smoothing_velocity: float  # m/s
+    adiabatic_index: float          # gamma
+    dead_volume_1: float            # V10, m^3
+    dead_volume_2: float            # V20, m^3
+    stroke: float                   # L, m
+    gas_constant: float             # R, J/(kg K)
+    temperature: float              # T, K
+    air_density: float              # rho0, kg/m^3
+    supply_pressure: float          # p_s, Pa
+    critical_pressure_ratio: float  # b
+    laminar_pressure_ratio: float
+    end_stop_stiffness: float       # N/m
+    end_stop_damping: float         # N s/m
+    end_stop_damping_depth: float   # m
+    initial_position: float         # m
+    initial_velocity: float         # m/s
+    initial_pressure_1: float       # Pa
+    initial_pressure_2: float       # Pa
+    voltage_max: float              # V
+    conductance_max: float          # C_max, m^3/(s Pa)
+
+    @classmethod
+    def from_parameters(cls, values):
+        """Build from a flat {ros_parameter_name: value} mapping and validate."""
+        kwargs = {f.name: require(values, PARAMETER_NAMES[f.name]) for f in fields(cls)}
+        params = cls(**kwargs)
+        params.validate()
+        return params
+
+    def validate(self):
+        """Raise ConfigError naming the first parameter outside its physical range."""
+        def bad(field, why):
+            value = getattr(self, field)
+            raise ConfigError(f'parameter "{PARAMETER_NAMES[field]}" = {value!r}: {why}')
+
+        for f in fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                bad(f.name, 'must be finite')
+        for name in ('piston_area_1', 'piston_area_2', 'mass', 'atmospheric_pressure',
+                     'dead_volume_1', 'dead_volume_2', 'stroke', 'gas_constant',
+                     'temperature', 'air_density', 'supply_pressure', 'end_stop_stiffness',
+                     'end_stop_damping_depth', 'voltage_max', 'conductance_max',
+                     'friction_smoothing_velocity', 'stribeck_velocity'):
+            if getattr(self, name) <= 0.0:
+                bad(name, 'must be > 0')
+        for name in ('viscous_friction', 'coulomb_friction', 'stribeck_friction',
+                     'end_stop_damping'):
+            if getattr(self, name) < 0.0:
+                bad(name, 'must be >= 0')
+        if self.adiabatic_index < 1.0:
+            bad('adiabatic_index', 'must be >= 1')
+        if not 0.0 < self.critical_pressure_ratio < 1.0:
+            bad('critical_pressure_ratio', 'must be in (0, 1)')
+        if not self.critical_pressure_ratio < self.laminar_pressure_ratio < 1.0:
+            bad('laminar_pressure_ratio', 'must be in (critical_pressure_ratio, 1)')
+        if self.supply_pressure <= self.atmospheric_pressure:
+            bad('supply_pressure', 'must exceed model.atmospheric_pressure')
+        if self.piston_area_2 > self.piston_area_1:
+            bad('piston_area_2', 'must not exceed model.piston_area_1 (the rod side)')
+        if not 0.0 <= self.initial_position <= self.stroke:
+            bad('initial_position', 'must lie in [0, model.stroke]')
+        for name in ('initial_pressure_1', 'initial_pressure_2'):
+            if not self.atmospheric_pressure <= getattr(self, name) <= self.supply_pressure:
+                bad(name, 'must lie in [atmospheric_pressure, supply_pressure]')
+
+    def initial_state(self):
+        """(y, dy, p1, p2) at the start of a trial."""
+        return (self.initial_position, self.initial_velocity,
+                self.initial_pressure_1, self.initial_pressure_2)
+
+
+for _name in (f.name for f in fields(AxisParameters)):
+    PARAMETER_NAMES[_name] = ('valve.' if _name in ('voltage_max', 'conductance_max')
+                              else 'model.') + _name
+del _name
+
+
+def voltage_to_conductance(params, voltage):
+    """The paper's u (m^3/(s Pa)) for a valve voltage (V): u = C_max * V / voltage_max."""
+    return params.conductance_max * voltage / params.voltage_max
+
+
+def conductance_to_voltage(params, conductance):
+    """Inverse of :func:`voltage_to_conductance` (no clamping)."""
+    return conductance * params.voltage_max / params.conductance_max
+
+
+def flow_function(ratio, b, laminar_ratio):
+    """ISO 6358 flow function phi(r) of the pressure ratio r = p_down / p_up in [0, 1].
+
+    1 (choked) for r <= b; sqrt(1 - ((r - b) / (1 - b))^2) (subsonic) up to
+    ``laminar_ratio``; then linear to 0 at r = 1 (laminar), continuous with the subsonic
+    branch, so that the flow has no infinite slope at r = 1.
+    """
+    if ratio <= b:
+        return 1.0
+    if ratio <= laminar_ratio:
+        s = (ratio - b) / (1.0 - b)
+        return math.sqrt(1.0 - s * s)
+    s = (laminar_ratio - b) / (1.0 - b)
+    return math.sqrt(1.0 - s * s) * (1.0 - ratio) / (1.0 - laminar_ratio)
+
+
+def orifice_flow(params, conductance, p_from, p_to):
+    """Mass flow (kg/s) from ``p_from`` to ``p_to`` (Pa) through a sonic conductance (>= 0).
+
+    m = C rho0 p_up phi(p_down / p_up), negative when p_to > p_from (the flow reverses).
+    """
+    b, r_lam, rho0 = params.critical_pressure_ratio, params.laminar_pressure_ratio, params.air_density
+    if p_from >= p_to:
+        return conductance * rho0 * p_from * flow_function(p_to / p_from, b, r_lam) if p_from > 0 else 0.0
+    return -conductance * rho0 * p_to * flow_function(p_from / p_to, b, r_lam)
+
+
+def chamber_flows(params, u, p1, p2):
+    """(m1, m2): mass flows into chambers 1 and 2 (kg/s) for the paper's u (m^3/(s Pa))."""
+    if u >= 0.0:
+        return (orifice_flow(params, u, params.supply_pressure, p1),
+                -orifice_flow(params, u, p2, params.atmospheric_pressure))
+    return (-orifice_flow(params, -u, p1, params.atmospheric_pressure),
+            orifice_flow(params, -u, params.supply_pressure, p2))
+
+
+def pneumatic_force(params, p1, p2):
+    """Net pneumatic force on the piston (N): A1 p1 - A2 p2 - (A1 - A2) p_atm (eq. 3)."""
+    return (params.piston_area_1 * p1 - params.piston_area_2 * p2
+            - (params.piston_area_1 - params.piston_area_2) * params.atmospheric_pressure)
+
+
+def friction_force(params, velocity):
+    """Friction (N) opposing motion: viscous B*dy (the paper's F_FRVIS) plus optional
+    Coulomb and Stribeck terms, (Fc + Fs exp(-(dy/vs)^2)) tanh(dy/v_eps)."""
+    force = params.viscous_friction * velocity
+    if params.coulomb_friction or params.stribeck_friction:
+        static = params.coulomb_friction + params.stribeck_friction * math.exp(
+            -(velocity / params.stribeck_velocity) ** 2)
+        force += static * math.tanh(velocity / params.friction_smoothing_velocity)
+    return force
+
+
+def end_stop_force(params, y, velocity):
+    """Contact force (N) of the end stops at y = 0 and y = L, zero inside the stroke.
+
+    A stiff spring with damping that ramps in over ``end_stop_damping_depth`` (so the
+    force is continuous at first contact); it only pushes, never pulls.
+    """
+    if y < 0.0:
+        depth, rate = -y, -velocity
+        sign = 1.0
+    elif y > params.stroke:
+        depth, rate = y - params.stroke, velocity
+        sign = -1.0
+    else:
+        return 0.0
+    ramp = min(1.0, depth / params.end_stop_damping_depth)
+    return sign * max(0.0, params.end_stop_stiffness * depth + params.end_stop_damping * ramp * rate)
+
+
+def chamber_volumes(params, y):
+    """(V1, V2) in m^3 at position y (m); kept positive if a stop is penetrated deeply."""
+    v1 = params.dead_volume_1 + params.piston_area_1 * y
+    v2 = params.dead_volume_2 + params.piston_area_2 * (params.stroke - y)
+    return max(v1, 0.01 * params.dead_volume_1), max(v2, 0.01 * params.dead_volume_2)
+
+
+def acceleration(params, y, velocity, p1, p2):
+    """Piston acceleration (m/s^2) from eq. (3), end stops included."""
+    return (pneumatic_force(params, p1, p2) - friction_force(params, velocity)
+            + end_stop_force(params, y, velocity)) / params.mass
+
+
+def derivatives(params, state, u):
+    """dx/dt of eqs. (2)-(5) at ``state = (y, dy, p1, p2)`` for the paper's u."""
+    y, velocity, p1, p2 = state
+    m1, m2 = chamber_flows(params, u, p1, p2)
+    v1, v2 = chamber_volumes(params, y)
+    gamma, rt = params.adiabatic_index, params.gas_constant * params.temperature
+    return (velocity,
+            acceleration(params, y, velocity, p1, p2),
+            gamma / v1 * (rt * m1 - params.piston_area_1 * velocity * p1),
+            gamma / v2 * (rt * m2 + params.piston_area_2 * velocity * p2))
+
+
+def flow_function_slope(ratio, b, laminar_ratio):
+    """|d phi / d r| of :func:`flow_function` (0 when choked)."""
+    if ratio <= b:
+        return 0.0
+    s_lam = (laminar_ratio - b) / (1.0 - b)
+    if ratio <= laminar_ratio:
+        s = (ratio - b) / (1.0 - b)
+        return s / ((1.0 - b) * math.sqrt(1.0 - s * s))
+    return math.sqrt(1.0 - s_lam * s_lam) / (1.0 - laminar_ratio)
+
+
+def stiffness(params, state, u):
+    """Estimate (1/s) of the fastest local rate of the dynamics, to choose the step size.
+
+    Per chamber: gamma / V * (R T |u| rho0 (1 + |phi'(r)|) + A |dy|), the sensitivity of
+    dp/dt to p through the valve flow and the piston motion; near an end stop, the contact's
+    sqrt(k/M) + c/M.
+    """
+    y, velocity, p1, p2 = state
+    v1, v2 = chamber_volumes(params, y)
+    b, r_lam = params.critical_pressure_ratio, params.laminar_pressure_ratio
+    p_s, p_atm = params.supply_pressure, params.atmospheric_pressure
+    if u >= 0.0:
+        r1, r2 = _ratio(p1, p_s), _ratio(p_atm, p2)
+    else:
+        r1, r2 = _ratio(p_atm, p1), _ratio(p2, p_s)
+    flow = abs(u) * params.air_density * params.gas_constant * params.temperature
+    gamma = params.adiabatic_index
+    rate1 = gamma / v1 * (flow * (1.0 + flow_function_slope(r1, b, r_lam))
+                          + params.piston_area_1 * abs(velocity))
+    rate2 = gamma / v2 * (flow * (1.0 + flow_function_slope(r2, b, r_lam))
+                          + params.piston_area_2 * abs(velocity))
+    rate = max(rate1, rate2)
+    near = abs(velocity) * 2e-3 + 1e-6
+    if y < near or y > params.stroke - near:
+        rate = max(rate, math.sqrt(params.end_stop_stiffness / params.mass)
+                   + params.end_stop_damping / params.mass)
+    return rate
+
+
+def _ratio(a, b):
+    """min(a, b) / max(a, b): the pressure ratio of a connection, whichever way it flows."""
+    lo, hi = (a, b) if a <= b else (b, a)
+    return lo / hi if hi > 0.0 else 1.0

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Runs a command in the workspace environment (env.sh) with DDS kept on this machine and a
+# ROS domain of its own unless the caller chose one.
+set -eo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck disable=SC1091
+source "$root/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  ROS_DOMAIN_ID=$("$root/.venv/bin/python" "$root/tools/free_domain.py")
+  export ROS_DOMAIN_ID
+fi
+cd "$root"
+exec "$@"
