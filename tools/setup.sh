@@ -66,7 +66,7 @@ if [ ! -f "$stamp" ] || [ -n "$(find src config colcon.meta -newer "$stamp" -pri
     # shellcheck disable=SC1091
     source "$root/env.sh" --no-install
     set -u
-    colcon --log-base "$root/log" build --base-paths src --build-base build --install-base install \
+    colcon --log-base "$root/log" build --symlink-install --base-paths src --build-base build --install-base install \
       --event-handlers console_cohesion- console_stderr- summary+ > "$root/log/colcon-build.txt" 2>&1 \
       || { cat "$root/log/colcon-build.txt"; echo "setup: colcon build failed" >&2; exit 1; }
     tail -n 2 "$root/log/colcon-build.txt"

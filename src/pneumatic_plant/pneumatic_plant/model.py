@@ -228,33 +228,60 @@ def flow_function_slope(ratio, b, laminar_ratio):
     return math.sqrt(1.0 - s_lam * s_lam) / (1.0 - laminar_ratio)
 
 
-def stiffness(params, state, u):
-    """Estimate (1/s) of the fastest local rate of the dynamics, to choose the step size.
+def stiffness(params, state, u, horizon=0.0):
+    """Upper estimate (1/s) of the fastest rate of the dynamics over the next ``horizon`` s.
 
-    Per chamber: gamma / V * (R T |u| rho0 (1 + |phi'(r)|) + A |dy|), the sensitivity of
-    dp/dt to p through the valve flow and the piston motion; near an end stop, the contact's
-    sqrt(k/M) + c/M.
+    The integrator chooses its sub-step h from it (rate * h <= a limit). Per chamber i,
+    the sensitivity of dp_i/dt to p_i through the valve flow and the piston motion,
+
+        gamma / V_i * (R T |u| rho0 (1 + |phi'(r_i)|) + A_i |dy|),
+
+    taken at the worst point the state can reach within ``horizon``: the pressure moved
+    towards its port pressure by |dp_i/dt| * horizon (phi' grows towards r = 1 and is
+    largest on the laminar branch), the volume shrunk and the speed raised by what the
+    current velocity and acceleration allow. Mechanically, viscous friction B / M plus the
+    pneumatic spring sqrt(gamma (A1^2 p1 / V1 + A2^2 p2 / V2) / M); and if an end stop can
+    be reached within ``horizon``, the contact's max(sqrt(K / M), c / M), with the
+    stiffness K = k + c |dy| / end_stop_damping_depth of the damping ramp. With
+    ``horizon`` = 0 it is the rate at the state itself.
     """
     y, velocity, p1, p2 = state
-    v1, v2 = chamber_volumes(params, y)
-    b, r_lam = params.critical_pressure_ratio, params.laminar_pressure_ratio
-    p_s, p_atm = params.supply_pressure, params.atmospheric_pressure
+    _, accel, dp1, dp2 = derivatives(params, state, u)
+    reach = abs(velocity) * horizon + 0.5 * abs(accel) * horizon * horizon
+    speed = abs(velocity) + abs(accel) * horizon
     if u >= 0.0:
-        r1, r2 = _ratio(p1, p_s), _ratio(p_atm, p2)
+        port1, port2 = params.supply_pressure, params.atmospheric_pressure
     else:
-        r1, r2 = _ratio(p_atm, p1), _ratio(p2, p_s)
+        port1, port2 = params.atmospheric_pressure, params.supply_pressure
+    v1, v2 = chamber_volumes(params, y)
     flow = abs(u) * params.air_density * params.gas_constant * params.temperature
     gamma = params.adiabatic_index
-    rate1 = gamma / v1 * (flow * (1.0 + flow_function_slope(r1, b, r_lam))
-                          + params.piston_area_1 * abs(velocity))
-    rate2 = gamma / v2 * (flow * (1.0 + flow_function_slope(r2, b, r_lam))
-                          + params.piston_area_2 * abs(velocity))
-    rate = max(rate1, rate2)
-    near = abs(velocity) * 2e-3 + 1e-6
-    if y < near or y > params.stroke - near:
-        rate = max(rate, math.sqrt(params.end_stop_stiffness / params.mass)
-                   + params.end_stop_damping / params.mass)
+    rate = 0.0
+    for p, dp, port, area, volume, dead in ((p1, dp1, port1, params.piston_area_1, v1,
+                                             params.dead_volume_1),
+                                            (p2, dp2, port2, params.piston_area_2, v2,
+                                             params.dead_volume_2)):
+        nearest = _towards(p, port, abs(dp) * horizon)
+        slope = flow_function_slope(_ratio(nearest, port), params.critical_pressure_ratio,
+                                    params.laminar_pressure_ratio)
+        smallest = max(volume - area * reach, 0.01 * dead)
+        rate = max(rate, gamma / smallest * (flow * (1.0 + slope) + area * speed))
+    spring = gamma * (params.piston_area_1 ** 2 * p1 / v1 + params.piston_area_2 ** 2 * p2 / v2)
+    rate = max(rate, params.viscous_friction / params.mass
+               + math.sqrt(max(spring, 0.0) / params.mass))
+    if y - reach < 0.0 or y + reach > params.stroke:
+        contact = (params.end_stop_stiffness
+                   + params.end_stop_damping * speed / params.end_stop_damping_depth)
+        rate = max(rate, math.sqrt(contact / params.mass),
+                   params.end_stop_damping / params.mass)
     return rate
+
+
+def _towards(p, target, distance):
+    """``p`` moved by ``distance`` (>= 0) towards ``target``, not beyond it."""
+    if abs(target - p) <= distance:
+        return target
+    return p + distance if target > p else p - distance
 
 
 def _ratio(a, b):

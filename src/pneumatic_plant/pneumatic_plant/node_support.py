@@ -16,18 +16,21 @@ from rclpy.executors import ExternalShutdownException
 from .params import ConfigError, load_parameters
 
 
-def declare_config(node, extra=None):
+def declare_config(node, extra=None, read_only=()):
     """Declare the node's parameters from config/ (plus ``extra`` defaults); return values.
 
     Types are dynamic so ``-p rate_hz:=500`` (an integer) is accepted for a float; the
-    node's ``build`` function checks types and ranges and names what is wrong.
+    node's ``build`` function checks types and ranges and names what is wrong. Names in
+    ``read_only`` can be set at start but not changed while the node runs.
     """
     defaults = dict(extra or {})
-    defaults.update(load_parameters(node.get_name()))
-    descriptor = ParameterDescriptor(dynamic_typing=True)
+    # The config section is the node's canonical name (its class's ``node_name``), so a
+    # node renamed with ``-r __node:=...`` still finds its settings.
+    defaults.update(load_parameters(getattr(node, 'node_name', node.get_name())))
     values = {}
     for name, default in sorted(defaults.items()):
         if not node.has_parameter(name):
+            descriptor = ParameterDescriptor(dynamic_typing=True, read_only=name in read_only)
             node.declare_parameter(name, default, descriptor)
         values[name] = node.get_parameter(name).value
     return values
@@ -41,13 +44,14 @@ class ParameterBinding:
         parameter when a value is unusable.
     :param on_change: called with the new object after a runtime change was accepted.
     :param extra: defaults for parameters not in config/ (for example per-node options).
+    :param read_only: names that cannot change while the node runs.
     :raises ConfigError: at construction, when the initial values do not validate.
     """
 
-    def __init__(self, node, build, on_change=None, extra=None):
+    def __init__(self, node, build, on_change=None, extra=None, read_only=()):
         self._build = build
         self._on_change = on_change
-        self.values = declare_config(node, extra)
+        self.values = declare_config(node, extra, read_only)
         self.value = build(self.values)
         node.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -74,7 +78,8 @@ def run(node_class, args=None, executor_class=None):
     try:
         node = node_class()
     except ConfigError as exc:
-        print(f'[FATAL] {node_class.__name__}: {exc}', file=sys.stderr)
+        name = getattr(node_class, 'node_name', node_class.__name__)
+        print(f'[FATAL] {name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = (executor_class or rclpy.executors.SingleThreadedExecutor)()

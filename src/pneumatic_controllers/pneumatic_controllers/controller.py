@@ -1,0 +1,105 @@
+"""What the three control laws share (ROS-free): the update contract and output limits.
+
+Every controller has ``update(sample, reference, dt) -> (voltage, terms)``:
+
+* ``sample`` = (y m, dy m/s, p1 Pa, p2 Pa), one measured state (eq. 1);
+* ``reference`` = (y_d m, dy_d m/s, ddy_d m/s^2, dddy_d m/s^3) at the sample's stamp;
+* ``dt`` = s since the previous sample (0 for the first);
+* ``voltage`` = valve command in V, within the output limits;
+* ``terms`` = {name: value} of the law's internal quantities (``TERM_NAMES``), plus
+  ``invalid`` (1.0 when the inputs or the result were not finite) and ``saturated``.
+
+A non-finite input or result never reaches the valve: ``update`` then returns 0 V, the
+``invalid`` flag, and leaves the controller's memory (for example the PID integral) as it
+was. ``reset()`` forgets all memory.
+"""
+import math
+from dataclasses import fields
+
+from pneumatic_plant.params import ConfigError, require
+
+
+class Controller:
+    """Base of the control laws; subclasses implement :meth:`_update` and may keep their
+    memory in ``self._memory`` (an immutable value, restored after an invalid update)."""
+
+    TERM_NAMES = ()
+
+    def __init__(self):
+        self._memory = None
+        self.reset()
+
+    def reset(self):
+        """Forget the memory of previous samples."""
+        self._memory = None
+
+    def term_names(self):
+        """Names of the terms :meth:`update` returns, in a fixed order."""
+        return tuple(self.TERM_NAMES) + ('saturated', 'invalid')
+
+    def update(self, sample, reference, dt):
+        """Valve voltage (V) and internal terms for one sample; see the module docstring."""
+        inputs = (*sample, *reference, dt)
+        if len(inputs) != 9 or not all(math.isfinite(v) for v in inputs) or dt < 0.0:
+            return 0.0, self._invalid_terms()
+        saved = self._memory
+        voltage, terms = self._update(tuple(sample), tuple(reference), float(dt))
+        if not (math.isfinite(voltage) and all(math.isfinite(v) for v in terms.values())):
+            self._memory = saved
+            return 0.0, self._invalid_terms()
+        terms['invalid'] = 0.0
+        return voltage, terms
+
+    def _invalid_terms(self):
+        terms = {name: math.nan for name in self.term_names()}
+        terms.update(saturated=0.0, invalid=1.0)
+        return terms
+
+    def _update(self, sample, reference, dt):
+        raise NotImplementedError
+
+
+def clamp(value, low, high):
+    """``value`` limited to [low, high]."""
+    return low if value < low else high if value > high else value
+
+
+def read_gains(cls, values, renames=None):
+    """``cls(**{field: values[parameter]})`` for a dataclass of floats; ``renames`` maps a
+    field to its parameter name where they differ (``lambda_`` -> ``lambda``)."""
+    renames = renames or {}
+    kwargs = {}
+    for f in fields(cls):
+        name = renames.get(f.name, f.name)
+        kind = f.type if f.type in (bool, str) else float
+        if kind is bool:
+            value = values.get(name)
+            if not isinstance(value, bool):
+                raise ConfigError(f'parameter "{name}" = {value!r} is not a bool')
+            kwargs[f.name] = value
+        else:
+            kwargs[f.name] = require(values, name, kind)
+    return cls(**kwargs)
+
+
+def check_finite(gains, renames=None):
+    """Raise ConfigError naming the first float field of ``gains`` that is not finite."""
+    renames = renames or {}
+    for f in fields(gains):
+        value = getattr(gains, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f'parameter "{renames.get(f.name, f.name)}" = {value!r}: must be finite')
+
+
+def check_output_limits(low, high, voltage_max=None):
+    """Validate the output limits u_clamp_min < u_clamp_max (V), within the valve range."""
+    if not low < high:
+        raise ConfigError(
+            f'parameter "u_clamp_min" = {low!r}: must be below u_clamp_max = {high!r}')
+    if voltage_max is not None:
+        if low < -voltage_max:
+            raise ConfigError(
+                f'parameter "u_clamp_min" = {low!r}: below the valve range -{voltage_max} V')
+        if high > voltage_max:
+            raise ConfigError(
+                f'parameter "u_clamp_max" = {high!r}: above the valve range {voltage_max} V')

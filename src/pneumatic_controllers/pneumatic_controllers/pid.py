@@ -1,0 +1,174 @@
+"""PID position control, eq. (8) of Weist & Arteaga, with the options of control_toolbox's Pid.
+
+    u = Kp e + Ki integral(e dt) + Kd de/dt,   e = y_d - y   (m)                    (8)
+
+Output u in V (valve command). Gains: ``p`` in V/m, ``i`` in V/(m s), ``d`` in V s/m. The
+paper's gains are in conductance units (u in m^3/(s Pa)); with ``gains_unit: conductance``
+:meth:`PidGains.from_parameters` converts them with the plant's own mapping
+(pneumatic_plant.model.conductance_to_voltage): Kp = 2.5e-6 -> 250 V/m for
+C_max = 1e-7 m^3/(s Pa) at 10 V.
+
+One update with period dt (s):
+
+    e       = y_d - y, or 0 when |e| <= error_deadband
+    P       = p e
+    D       = d * (derivative of e), or d * (-(derivative of y)) when
+              derivative_on_measurement; the derivative is the backward difference
+              (x_k - x_{k-1}) / dt, filtered when derivative_filter_time_constant Tf > 0:
+              D_k = (Tf D_{k-1} + d (x_k - x_{k-1})) / (Tf + dt)   (backward Euler of
+              d s / (Tf s + 1)); 0 on the first sample
+    I       = I_{k-1} + i e dt, clamped to [i_clamp_min, i_clamp_max] (V) unless both are 0
+    u_unsat = P + I + D;  u = clamp(u_unsat, u_clamp_min, u_clamp_max)
+
+Anti-windup (``antiwindup_strategy``):
+
+* ``none`` - the integral runs freely (the paper).
+* ``conditional_integration`` - when u is saturated and e drives u_unsat further into the
+  limit (e u_unsat > 0), the integral keeps its previous value for this sample.
+* ``back_calculation`` - the stored integral is corrected by dt / T_t (u - u_unsat); T_t is
+  ``tracking_time_constant`` (s), or when 0 sqrt(Td Ti) = sqrt(d / i) (Ti = p / i if d = 0),
+  control_toolbox's default.
+
+The I term is stored in V (the integral of i e), so a runtime change of ``i`` causes no
+jump of the output.
+"""
+import enum
+import math
+from dataclasses import dataclass, replace
+
+from pneumatic_plant import model
+from pneumatic_plant.params import ConfigError
+
+from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
+
+
+class AntiwindupStrategy(enum.Enum):
+    NONE = 'none'
+    BACK_CALCULATION = 'back_calculation'
+    CONDITIONAL_INTEGRATION = 'conditional_integration'
+
+    @classmethod
+    def parse(cls, text):
+        """The strategy named ``text``; ConfigError listing the valid names otherwise."""
+        for strategy in cls:
+            if strategy.value == text:
+                return strategy
+        valid = ', '.join(s.value for s in cls)
+        raise ConfigError(f'parameter "antiwindup_strategy" = {text!r}: must be one of {valid}')
+
+
+GAINS_UNITS = ('conductance', 'volt')
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains and options of :class:`Pid`; gains in volts (see the module docstring)."""
+
+    p: float                                  # V/m
+    i: float                                  # V/(m s)
+    d: float                                  # V s/m
+    i_clamp_min: float = 0.0                  # V; both 0 = no integral clamp
+    i_clamp_max: float = 0.0                  # V
+    u_clamp_min: float = -10.0                # V
+    u_clamp_max: float = 10.0                 # V
+    antiwindup_strategy: str = 'none'
+    tracking_time_constant: float = 0.0       # s; 0 = default (see module docstring)
+    derivative_on_measurement: bool = False
+    derivative_filter_time_constant: float = 0.0  # s; 0 = unfiltered
+    error_deadband: float = 0.0               # m
+
+    @classmethod
+    def from_parameters(cls, values, axis):
+        """Build from ROS parameters; ``gains_unit`` conductance converts p, i, d to volts
+        with ``axis`` (AxisParameters: valve.conductance_max, valve.voltage_max)."""
+        unit = values.get('gains_unit', 'volt')
+        if unit not in GAINS_UNITS:
+            raise ConfigError(
+                f'parameter "gains_unit" = {unit!r}: must be one of {", ".join(GAINS_UNITS)}')
+        gains = read_gains(cls, values)
+        if unit == 'conductance':
+            gains = replace(gains, **{k: model.conductance_to_voltage(axis, getattr(gains, k))
+                                      for k in ('p', 'i', 'd')})
+        gains.validate(voltage_max=axis.voltage_max)
+        return gains
+
+    def validate(self, voltage_max=None):
+        """Raise ConfigError naming the first unusable value."""
+        check_finite(self)
+        AntiwindupStrategy.parse(self.antiwindup_strategy)
+        for name in ('p', 'i', 'd', 'tracking_time_constant', 'derivative_filter_time_constant',
+                     'error_deadband'):
+            if getattr(self, name) < 0.0:
+                raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be >= 0')
+        if self.i_clamp_min > self.i_clamp_max:
+            raise ConfigError(f'parameter "i_clamp_min" = {self.i_clamp_min!r}: '
+                              f'must not exceed i_clamp_max = {self.i_clamp_max!r}')
+        check_output_limits(self.u_clamp_min, self.u_clamp_max, voltage_max)
+
+    @property
+    def strategy(self):
+        return AntiwindupStrategy.parse(self.antiwindup_strategy)
+
+    def tracking_time(self):
+        """T_t of back-calculation (s): the parameter, or control_toolbox's default."""
+        if self.tracking_time_constant > 0.0:
+            return self.tracking_time_constant
+        if self.i == 0.0:
+            return math.inf
+        return math.sqrt(self.d / self.i) if self.d > 0.0 else self.p / self.i
+
+
+class Pid(Controller):
+    """Eq. (8) with the options of :class:`PidGains`. Memory: (integral V, previous
+    derivative input m, filtered D term V)."""
+
+    TERM_NAMES = ('error', 'p_term', 'i_term', 'd_term', 'u_unsat')
+
+    def __init__(self, gains):
+        gains.validate()
+        self.gains = gains
+        super().__init__()
+
+    def set_gains(self, gains):
+        """Swap in validated gains, keeping the integral and derivative memory."""
+        gains.validate()
+        self.gains = gains
+
+    def reset(self):
+        self._memory = (0.0, None, 0.0)
+
+    def _update(self, sample, reference, dt):
+        g = self.gains
+        y = sample[0]
+        error = reference[0] - y
+        if abs(error) <= g.error_deadband:
+            error = 0.0
+        integral, previous, d_term = self._memory
+
+        signal = -y if g.derivative_on_measurement else error
+        if previous is not None and dt > 0.0:
+            tf = g.derivative_filter_time_constant
+            d_term = (tf * d_term + g.d * (signal - previous)) / (tf + dt)
+        elif previous is None:
+            d_term = 0.0
+
+        p_term = g.p * error
+        candidate = integral + g.i * error * dt
+        if g.i_clamp_min != 0.0 or g.i_clamp_max != 0.0:
+            candidate = clamp(candidate, g.i_clamp_min, g.i_clamp_max)
+        u_unsat = p_term + candidate + d_term
+        u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+
+        strategy = g.strategy
+        if strategy is AntiwindupStrategy.CONDITIONAL_INTEGRATION:
+            if u != u_unsat and error * u_unsat > 0.0:
+                candidate = integral
+                u_unsat = p_term + candidate + d_term
+                u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+        i_term = candidate
+        if strategy is AntiwindupStrategy.BACK_CALCULATION:
+            candidate += dt / g.tracking_time() * (u - u_unsat)
+
+        self._memory = (candidate, signal, d_term)
+        return u, {'error': error, 'p_term': p_term, 'i_term': i_term, 'd_term': d_term,
+                   'u_unsat': u_unsat, 'saturated': float(u != u_unsat)}

@@ -1,0 +1,96 @@
+"""Sliding mode control, eqs. (17)-(22) of Weist & Arteaga (the design of their ref. [2]).
+
+Sliding surface (eq. 17 as intended: the printed one repeats y_d for each derivative and
+names x2 where y is meant; x1 = y, x2 = dy):
+
+    S = (ddy - y_d'') + 2 lambda (dy - y_d') + lambda^2 (y - y_d)      (m/s^2)     (17)
+
+Control (V):
+
+    u   = u_eq + u_s                                                               (18)
+    u_s = -k_s sat(S / phi),  sat(z) = z for |z| <= 1, sign(z) otherwise           (19), (20)
+    u_eq = (1/n0) [ y_d''' + d2 ddy + d1 dy - 2 lambda (ddy - y_d'')
+                    - lambda^2 (dy - y_d') ]                                        (21)
+
+u_eq makes dS/dt = 0 for the nominal third-order plant
+
+    y''' = -d2 y'' - d1 y' + n0 u                                                  (22)
+
+(the paper prints y_2 for the position). n0 (m/(s^3 V)), d1 (1/s^2), d2 (1/s) are those of
+ref. [2], whose u is taken to be the valve voltage; the paper's printed saturation
+"-1e-7 to 3.5e7" is read as a typo, and u is clamped to [u_clamp_min, u_clamp_max] (V).
+The acceleration ddy is not measured: it comes from the measured pressures through eq. (3)
+(model.acceleration) with the controller's own model parameters.
+"""
+from dataclasses import dataclass
+
+from pneumatic_plant import model
+from pneumatic_plant.params import ConfigError
+
+from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
+
+#: Field -> ROS parameter name where they differ (``lambda`` is a Python keyword).
+PARAMETER_RENAMES = {'lambda_': 'lambda'}
+
+
+@dataclass(frozen=True)
+class SlidingModeGains:
+    """lambda (1/s), k_s (V), phi (m/s^2), nominal model n0, d1, d2, output limits (V)."""
+
+    lambda_: float
+    k_s: float
+    phi: float
+    n0: float
+    d1: float
+    d2: float
+    u_clamp_min: float = -10.0
+    u_clamp_max: float = 10.0
+
+    @classmethod
+    def from_parameters(cls, values, voltage_max=None):
+        gains = read_gains(cls, values, PARAMETER_RENAMES)
+        gains.validate(voltage_max)
+        return gains
+
+    def validate(self, voltage_max=None):
+        """Raise ConfigError naming the first unusable value."""
+        check_finite(self, PARAMETER_RENAMES)
+        for field, name in (('lambda_', 'lambda'), ('phi', 'phi'), ('n0', 'n0')):
+            if getattr(self, field) <= 0.0:
+                raise ConfigError(f'parameter "{name}" = {getattr(self, field)!r}: must be > 0')
+        if self.k_s < 0.0:
+            raise ConfigError(f'parameter "k_s" = {self.k_s!r}: must be >= 0')
+        check_output_limits(self.u_clamp_min, self.u_clamp_max, voltage_max)
+
+
+def sat(z):
+    """Eq. (20): z inside [-1, 1], its sign outside."""
+    return -1.0 if z < -1.0 else 1.0 if z > 1.0 else z
+
+
+class SlidingMode(Controller):
+    """Eqs. (17)-(22); ``params`` (AxisParameters) only serves ddy from eq. (3)."""
+
+    TERM_NAMES = ('error', 'ddy', 'S', 'u_eq', 'u_s', 'u_unsat', 'in_boundary_layer')
+
+    def __init__(self, params, gains):
+        gains.validate()
+        self.params = params
+        self.gains = gains
+        super().__init__()
+
+    def _update(self, sample, reference, dt):
+        g = self.gains
+        y, dy, p1, p2 = sample
+        y_d, dy_d, ddy_d, dddy_d = reference
+        lam = g.lambda_
+        ddy = model.acceleration(self.params, y, dy, p1, p2)
+        s = (ddy - ddy_d) + 2.0 * lam * (dy - dy_d) + lam * lam * (y - y_d)
+        u_s = -g.k_s * sat(s / g.phi)
+        u_eq = (dddy_d + g.d2 * ddy + g.d1 * dy - 2.0 * lam * (ddy - ddy_d)
+                - lam * lam * (dy - dy_d)) / g.n0
+        u_unsat = u_eq + u_s
+        u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+        return u, {'error': y_d - y, 'ddy': ddy, 'S': s, 'u_eq': u_eq, 'u_s': u_s,
+                   'u_unsat': u_unsat, 'in_boundary_layer': float(abs(s) <= g.phi),
+                   'saturated': float(u != u_unsat)}

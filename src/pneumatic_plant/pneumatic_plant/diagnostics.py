@@ -1,0 +1,32 @@
+"""diagnostic_msgs helpers shared by the nodes."""
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN,
+                          DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
+HARDWARE_ID = 'pneumatic_axis'
+
+
+def status(name, level, message, values):
+    """A DiagnosticStatus with ``values`` ({key: value}) as key-value strings."""
+    msg = DiagnosticStatus(level=level, name=name, message=message, hardware_id=HARDWARE_ID)
+    msg.values = [KeyValue(key=str(k), value=_text(v)) for k, v in values.items()]
+    return msg
+
+
+def array(stamp, *statuses):
+    """A DiagnosticArray stamped ``stamp`` (builtin_interfaces/Time) holding ``statuses``."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = list(statuses)
+    return msg
+
+
+def values_of(status_msg):
+    """{key: value string} of a DiagnosticStatus."""
+    return {kv.key: kv.value for kv in status_msg.values}
+
+
+def _text(value):
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)

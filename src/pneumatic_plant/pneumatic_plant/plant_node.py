@@ -1,0 +1,308 @@
+"""plant_node: the simulated pneumatic axis on the topic contract (docs/interfaces.md).
+
+Publishes one sample per period (``state`` + both chamber pressures, one stamp) from the
+integrated model (:class:`pneumatic_plant.simulator.Simulator`), and applies the latest
+valve command through a :class:`pneumatic_plant.command_guard.CommandGuard`.
+
+Clock modes (parameter ``clock_mode``):
+
+* ``realtime``: a wall-clock timer drives the loop. Stamps lie on the grid
+  t0 + k * period; a late tick advances the model over every elapsed period but publishes
+  one sample (missed periods are skipped, not caught up, and counted). The command held
+  over [t_k, t_k+1] is the latest valid one when t_k+1 is computed.
+* ``lockstep``: deterministic simulated time from 0. The plant publishes ``/clock`` and
+  sample k, and advances only when the command whose stamp equals sample k arrives (it
+  re-sends sample k every ``lockstep_resend_period`` s of wall time meanwhile, and stops
+  with an error after ``lockstep_timeout`` s).
+"""
+import sys
+from dataclasses import dataclass
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from std_srvs.srv import Trigger
+
+from . import diagnostics, interfaces
+from .command_guard import CommandGuard
+from .loop_stats import PeriodStats
+from .model import AxisParameters
+from .node_support import ParameterBinding, run
+from .params import ConfigError, require
+from .simulator import Simulator
+
+CLOCK_MODES = ('realtime', 'lockstep')
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """The plant node's parameters (config/nodes.yaml ``plant_node``, config/axis.yaml)."""
+
+    axis: AxisParameters
+    rate_hz: float
+    clock_mode: str
+    command_timeout: float
+    duration: float
+    diagnostics_period: float
+    lockstep_timeout: float
+    lockstep_resend_period: float
+    lockstep_subscribers: int
+
+    @classmethod
+    def from_parameters(cls, values):
+        settings = cls(
+            axis=AxisParameters.from_parameters(values),
+            rate_hz=require(values, 'rate_hz'),
+            clock_mode=require(values, 'clock_mode', str),
+            command_timeout=require(values, 'command_timeout'),
+            duration=require(values, 'duration'),
+            diagnostics_period=require(values, 'diagnostics_period'),
+            lockstep_timeout=require(values, 'lockstep_timeout'),
+            lockstep_resend_period=require(values, 'lockstep_resend_period'),
+            lockstep_subscribers=require(values, 'lockstep_subscribers', int))
+        settings.validate()
+        return settings
+
+    def validate(self):
+        if not 0.0 < self.rate_hz <= 10000.0:
+            raise ConfigError(f'parameter "rate_hz" = {self.rate_hz!r}: must be in (0, 10000] Hz')
+        if self.clock_mode not in CLOCK_MODES:
+            raise ConfigError(f'parameter "clock_mode" = {self.clock_mode!r}: must be one of '
+                              + ', '.join(CLOCK_MODES))
+        for name in ('command_timeout', 'diagnostics_period', 'lockstep_timeout',
+                     'lockstep_resend_period'):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be > 0 s')
+        if not self.duration >= 0.0:
+            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
+        if self.lockstep_subscribers < 0:
+            raise ConfigError('parameter "lockstep_subscribers" must be >= 0')
+
+    @property
+    def period_ns(self):
+        return round(1e9 / self.rate_hz)
+
+
+class PlantNode(Node):
+    """The simulated axis; see the module docstring."""
+
+    node_name = 'plant_node'
+
+    def __init__(self):
+        super().__init__(self.node_name)
+        self.exit_code = 0
+        self._binding = ParameterBinding(self, PlantSettings.from_parameters,
+                                         on_change=self._on_settings, read_only=(
+                                             'rate_hz', 'clock_mode'))
+        settings = self._binding.value
+        self.settings = settings
+        self.lockstep = settings.clock_mode == 'lockstep'
+        self.period_ns = settings.period_ns
+        self.sim = Simulator(settings.axis, self.period_ns * 1e-9)
+        self.guard = CommandGuard(settings.axis.voltage_max, settings.command_timeout)
+
+        qos = interfaces.sample_publisher_qos()
+        self.state_pub = self.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+        self.pressure_pubs = [self.create_publisher(FluidPressure, topic, qos)
+                              for topic in interfaces.PRESSURE_TOPICS]
+        self.diag_pub = self.create_publisher(
+            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        self.clock_pub = (self.create_publisher(Clock, interfaces.CLOCK_TOPIC,
+                                                interfaces.clock_publisher_qos())
+                          if self.lockstep else None)
+        self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
+                                 interfaces.control_subscriber_qos())
+        self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
+
+        # Pre-built messages, filled in place each sample.
+        self._state_msg = JointState(name=[interfaces.JOINT_NAME])
+        self._pressure_msgs = [FluidPressure(variance=0.0) for _ in self.pressure_pubs]
+        self._clock_msg = Clock()
+
+        self.sample_index = 0           # k of the last published sample
+        self.sample_stamp_ns = None     # its stamp
+        self.samples_published = 0
+        self.late_commands = 0          # realtime: no command answering the previous sample
+        self.unmatched_commands = 0     # lockstep: command for a stamp other than the current
+        self.missed_periods = 0
+        self.resends = 0
+        self._answered_stamp = None     # stamp of the latest command received
+        self.periods = PeriodStats()
+        self._last_tick_ns = None
+        self._warned_timeout = False
+
+        self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
+                          clock=self._wall_clock())
+        if self.lockstep:
+            self._waiting_since_ns = None
+            self._started = False
+            self._start_timer = self.create_timer(0.02, self._lockstep_try_start,
+                                                  clock=self._wall_clock())
+        else:
+            self._t0_ns = self.get_clock().now().nanoseconds
+            self._publish_sample(0, self._t0_ns)
+            self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
+        self.get_logger().info(
+            f'{settings.clock_mode} at {settings.rate_hz:g} Hz; publishing '
+            f'{interfaces.STATE_TOPIC}, {", ".join(interfaces.PRESSURE_TOPICS)}')
+
+    # -- parameters ------------------------------------------------------------------
+    def _on_settings(self, settings):
+        self.settings = settings
+        self.sim.params = settings.axis
+        self.guard.voltage_max = settings.axis.voltage_max
+        self.guard.timeout = settings.command_timeout
+
+    def _wall_clock(self):
+        from rclpy.clock import Clock as RclClock, ClockType
+        return RclClock(clock_type=ClockType.STEADY_TIME)
+
+    # -- publishing ------------------------------------------------------------------
+    def _publish_sample(self, index, stamp_ns):
+        y, velocity, p1, p2 = self.sim.state
+        msg = self._state_msg
+        interfaces.set_stamp(msg.header.stamp, stamp_ns)
+        msg.position = [y]
+        msg.velocity = [velocity]
+        msg.effort = [self.sim.net_force()]
+        for pub, pmsg, pressure in zip(self.pressure_pubs, self._pressure_msgs, (p1, p2)):
+            pmsg.header.stamp = msg.header.stamp
+            pmsg.fluid_pressure = pressure
+        if self.clock_pub is not None:
+            self._clock_msg.clock = msg.header.stamp
+            self.clock_pub.publish(self._clock_msg)
+        self.state_pub.publish(msg)
+        for pub, pmsg in zip(self.pressure_pubs, self._pressure_msgs):
+            pub.publish(pmsg)
+        self.sample_index, self.sample_stamp_ns = index, stamp_ns
+        self.samples_published += 1
+
+    def _finished(self):
+        duration = self.settings.duration
+        return duration > 0.0 and self.sample_index * self.period_ns >= duration * 1e9 - 1
+
+    def _stop(self, code, message):
+        (self.get_logger().error if code else self.get_logger().info)(message)
+        self.exit_code = code
+        self._publish_diagnostics()
+        self.context.try_shutdown()
+
+    # -- realtime --------------------------------------------------------------------
+    def _realtime_tick(self):
+        now_ns = self.get_clock().now().nanoseconds
+        if self._last_tick_ns is not None:
+            self.periods.add((now_ns - self._last_tick_ns) * 1e-9)
+        self._last_tick_ns = now_ns
+        index = (now_ns - self._t0_ns) // self.period_ns
+        if index <= self.sample_index:
+            return
+        self.missed_periods += index - self.sample_index - 1
+        if self._answered_stamp != self.sample_stamp_ns:
+            self.late_commands += 1
+        voltage = self._voltage_at(now_ns * 1e-9)
+        for _ in range(index - self.sample_index):
+            self.sim.step(voltage)
+        self._publish_sample(index, self._t0_ns + index * self.period_ns)
+        if self._finished():
+            self._stop(0, f'duration {self.settings.duration:g} s reached')
+
+    def _voltage_at(self, now_s):
+        voltage, timed_out = self.guard.voltage(now_s)
+        if timed_out and not self._warned_timeout:
+            self._warned_timeout = True
+            self.get_logger().warn(
+                f'no valve command for {self.settings.command_timeout:g} s: valve at 0 V')
+        return voltage
+
+    # -- lockstep --------------------------------------------------------------------
+    def _lockstep_try_start(self):
+        subscribers = self.count_subscribers(interfaces.STATE_TOPIC)
+        if self._started or subscribers < self.settings.lockstep_subscribers:
+            return
+        self._started = True
+        self._start_timer.cancel()
+        self._publish_sample(0, 0)
+        self._waiting_since_ns = self._wall_clock().now().nanoseconds
+        self.create_timer(self.settings.lockstep_resend_period, self._lockstep_watchdog,
+                          clock=self._wall_clock())
+
+    def _lockstep_watchdog(self):
+        waited = (self._wall_clock().now().nanoseconds - self._waiting_since_ns) * 1e-9
+        if waited > self.settings.lockstep_timeout:
+            self._stop(1, f'lockstep: no command answering the sample at '
+                          f't = {self.sample_stamp_ns * 1e-9:.3f} s within '
+                          f'{self.settings.lockstep_timeout:g} s; stopping')
+            return
+        if waited >= self.settings.lockstep_resend_period:
+            self.resends += 1
+            self._publish_sample(self.sample_index, self.sample_stamp_ns)
+
+    def _lockstep_advance(self):
+        voltage = self._voltage_at(self.sample_stamp_ns * 1e-9)
+        self.sim.step(voltage)
+        index = self.sample_index + 1
+        self._publish_sample(index, index * self.period_ns)
+        self._waiting_since_ns = self._wall_clock().now().nanoseconds
+        if self._finished():
+            self._stop(0, f'duration {self.settings.duration:g} s reached')
+
+    # -- commands and services -------------------------------------------------------
+    def _on_command(self, msg):
+        stamp_ns = interfaces.stamp_to_ns(msg.header.stamp)
+        if self.lockstep:
+            if not self._started or stamp_ns != self.sample_stamp_ns or \
+                    self._answered_stamp == stamp_ns:
+                self.unmatched_commands += 1
+                return
+        voltage = msg.effort[0] if len(msg.effort) == 1 else float('nan')
+        now_s = (stamp_ns if self.lockstep else self.get_clock().now().nanoseconds) * 1e-9
+        self.guard.offer(voltage, now_s)
+        self._answered_stamp = stamp_ns
+        self._warned_timeout = False
+        if self.lockstep:
+            self._lockstep_advance()
+
+    def _on_reset(self, request, response):
+        self.sim.reset()
+        self.guard.reset()
+        response.success = True
+        response.message = 'axis reset to its initial state'
+        self.get_logger().info(response.message)
+        return response
+
+    # -- diagnostics -----------------------------------------------------------------
+    def _publish_diagnostics(self):
+        counters = self.guard.counters
+        stats = self.periods.summary()
+        values = {
+            'clock_mode': self.settings.clock_mode,
+            'rate_hz': self.settings.rate_hz,
+            'samples_published': self.samples_published,
+            'sample_index': self.sample_index,
+            'sample_time_s': (self.sample_stamp_ns or 0) * 1e-9,
+            'commands_received': counters.received,
+            'commands_nonfinite': counters.nonfinite,
+            'commands_clamped': counters.clamped,
+            'command_timeouts': counters.timeouts,
+            'late_commands': self.late_commands,
+            'unmatched_commands': self.unmatched_commands,
+            'missed_periods': self.missed_periods,
+            'lockstep_resends': self.resends,
+            'period_p50_s': stats['p50'],
+            'period_p99_s': stats['p99'],
+            'period_max_s': stats['max'],
+        }
+        bad = counters.nonfinite or counters.timeouts or self.missed_periods
+        level = diagnostics.WARN if bad else diagnostics.OK
+        message = 'ok' if not bad else 'commands dropped, timed out or periods missed'
+        self.diag_pub.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f'{self.get_name()}: loop', level, message, values)))
+
+
+def main(args=None):
+    return run(PlantNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""plant_node over real topics: lockstep equals the offline core, realtime counters."""
+import math
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import FluidPressure, JointState
+from std_srvs.srv import Trigger
+
+from pneumatic_plant import interfaces
+from pneumatic_plant.model import AxisParameters
+from pneumatic_plant.params import load_parameters
+from pneumatic_plant.simulator import Simulator
+
+pytestmark = pytest.mark.ros
+
+
+def scripted_voltage(k):
+    """An open-loop command sequence with both signs, a hold and a full-range burst."""
+    if k < 150:
+        return 6.0 * math.sin(2 * math.pi * k / 100.0)
+    if k < 250:
+        return -10.0
+    if k < 300:
+        return 0.0
+    return 3.0 + 0.5 * (k % 7)
+
+
+class SampleCollector:
+    """Collects state and pressure messages by stamp and answers each new sample."""
+
+    def __init__(self, ros, answer=None):
+        self.states, self.pressures = {}, [{}, {}]
+        self.diagnostics = []
+        self.answer = answer
+        node = ros.node
+        self.command_pub = node.create_publisher(
+            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+        node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
+                                 interfaces.recorder_subscriber_qos())
+        for i, topic in enumerate(interfaces.PRESSURE_TOPICS):
+            node.create_subscription(
+                FluidPressure, topic,
+                lambda msg, i=i: self.pressures[i].__setitem__(
+                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
+                interfaces.recorder_subscriber_qos())
+        node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+                                 self.diagnostics.append, 10)
+
+    def _on_state(self, msg):
+        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        first = stamp not in self.states
+        self.states[stamp] = (msg.position[0], msg.velocity[0], msg.effort[0])
+        if first and self.answer is not None:
+            voltage = self.answer(len(self.states) - 1, stamp)
+            if voltage is not None:
+                self.send(stamp, voltage)
+
+    def send(self, stamp, voltage):
+        cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
+        interfaces.set_stamp(cmd.header.stamp, stamp)
+        self.command_pub.publish(cmd)
+
+    def plant_values(self):
+        """{key: value} of the latest plant_node status on /diagnostics."""
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name.startswith('plant_node'):
+                    return {kv.key: kv.value for kv in status.values}
+        return None
+
+
+def test_lockstep_states_equal_the_offline_core_sample_for_sample(ros, launch):
+    samples = 400
+    collector = SampleCollector(ros, answer=lambda k, stamp: scripted_voltage(k))
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args',
+                   '-p', 'clock_mode:=lockstep', '-p', 'lockstep_subscribers:=1')
+    assert ros.spin_until(lambda: len(collector.states) > samples and all(
+        len(p) > samples for p in collector.pressures), timeout=60), plant.output()
+
+    params = AxisParameters.from_parameters(load_parameters('plant_node'))
+    sim = Simulator(params, 1e-3)
+    stamps = sorted(collector.states)[:samples + 1]
+    assert stamps == [k * 1_000_000 for k in range(samples + 1)]
+    for k, stamp in enumerate(stamps):
+        y, velocity, force = collector.states[stamp]
+        expected = sim.state
+        assert (y, velocity) == expected[:2], f'sample {k}'
+        assert (collector.pressures[0][stamp], collector.pressures[1][stamp]) == expected[2:]
+        assert force == sim.net_force()
+        sim.step(scripted_voltage(k))
+    assert max(collector.states[s][0] for s in stamps) > params.initial_position + 0.01
+
+
+def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
+    plan = [5.0] * 150 + [float('nan')] * 5 + [25.0, -30.0] * 4 + [2.0] * 50  # then silence
+    collector = SampleCollector(
+        ros, answer=lambda k, stamp: plan[k] if k < len(plan) else None)
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'command_timeout:=0.2',
+                   '-p', 'diagnostics_period:=0.1')
+
+    def counters():
+        values = collector.plant_values()
+        done = values and int(values['command_timeouts']) >= 1 and \
+            int(values['commands_received']) >= len(plan)
+        return values if done else None
+
+    assert ros.spin_until(lambda: counters() is not None, timeout=30), plant.output()
+    values = counters()
+    assert int(values['commands_received']) == len(plan)
+    assert int(values['commands_nonfinite']) == 5
+    assert int(values['commands_clamped']) == 8
+    assert int(values['command_timeouts']) == 1
+
+    # Every period is either published or counted as missed, on the 1 ms grid.
+    stamps = sorted(collector.states)
+    assert all((b - a) % 1_000_000 == 0 for a, b in zip(stamps, stamps[1:]))
+    published, missed = int(values['samples_published']), int(values['missed_periods'])
+    assert published + missed == int(values['sample_index']) + 1
+    seen = [s for s in stamps if s <= float(values['sample_time_s']) * 1e9 + 1]
+    gaps = sum((b - a) // 1_000_000 - 1 for a, b in zip(seen, seen[1:]))
+    assert gaps <= missed
+    assert float(values['rate_hz']) == 1000.0
+
+    # The valve was driven: the piston moved; a reset puts it back exactly at rest.
+    params = AxisParameters.from_parameters(load_parameters('plant_node'))
+    assert max(s[0] for s in collector.states.values()) > params.initial_position + 1e-3
+    client = ros.node.create_client(Trigger, interfaces.RESET_SERVICE)
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done, timeout=10) and future.result().success
+    at_rest = (params.initial_position, params.initial_velocity)
+    # Samples published before the reset may still be queued: wait for the new ones.
+    assert ros.spin_until(
+        lambda: collector.states[max(collector.states)][:2] == at_rest, timeout=10)
+
+
+@pytest.mark.parametrize('override, name', [
+    ('clock_mode:=sometimes', 'clock_mode'),
+    ('rate_hz:=0.0', 'rate_hz'),
+    ('model.mass:=-5.8', 'model.mass'),
+])
+def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', override)
+    assert plant.wait(timeout=30) == 2
+    assert f'"{name}"' in plant.output()
