@@ -12,6 +12,56 @@ plant_node:
     lockstep_resend_period: 0.1  # s (wall clock) between re-sends of an unanswered sample
     lockstep_subscribers: 1      # in lockstep, wait until this many nodes subscribe to state
 
+driver_node:
+  ros__parameters:
+    # The hardware path (docs/hardware.md). Defaults talk to device_emulator on loopback;
+    # a rig's addresses and its sensors' calibration are yours to set.
+    local_address: 127.0.0.1     # this computer's address on the rig network (bound)
+    local_port: 47301            # UDP port the device sends its sensor frames to
+    device_address: 127.0.0.1    # the I/O board
+    device_port: 47300           # UDP port the I/O board listens on (and sends from)
+    calibration:                 # value = offset + scale * counts
+      position_scale: 1.0e-6     # m per count (1 um linear encoder)
+      position_offset: 0.0       # m at 0 counts
+      pressure_1_scale: 20.0     # Pa per count
+      pressure_1_offset: 0.0     # Pa absolute at 0 counts (gauge sensor: the ambient pressure)
+      pressure_2_scale: 20.0     # Pa per count
+      pressure_2_offset: 0.0     # Pa absolute at 0 counts
+    position_range_margin: 0.005 # m beyond [0, model.stroke] a position reading is still valid
+    pressure_range_min: 2.0e4    # Pa absolute: pressure readings outside [min, max] are faults
+    pressure_range_max: 1.0e6    # Pa absolute
+    velocity_range_max: 5.0      # m/s: a measured |velocity| above this is a fault
+    soft_limit_margin: 0.01      # m from each end stop: commands further into the stop -> 0 V
+    valve_voltage_limit: 0.0     # V, largest |command| forwarded; 0 = valve.voltage_max
+    velocity_filter_cutoff: 50.0 # Hz, velocity estimate when the device sends none
+    command_timeout: 0.005       # s without a command (or a command this late) -> 0 V
+    stale_timeout: 0.02          # s without a valid sensor frame -> 0 V, output off, latched
+    safe_frame_period: 0.01      # s between 0 V frames while the sensor stream is stale
+    diagnostics_period: 0.5      # s between /diagnostics messages
+
+device_emulator:
+  ros__parameters:
+    # The simulated axis behind the rig protocol (a plain process, no ROS).
+    local_address: 127.0.0.1     # address the emulated I/O board listens on
+    local_port: 47300
+    host_address: 127.0.0.1      # where sensor frames go (driver_node's local address/port)
+    host_port: 47301
+    rate_hz: 1000.0              # sensor frames per second
+    watchdog_timeout: 0.02       # s without a valid command -> valve 0 V, WATCHDOG_TRIPPED
+    send_velocity: true          # frames carry the velocity (false: the driver estimates it)
+    position_noise: 0.0          # m, standard deviation of the position reading
+    pressure_noise: 0.0          # Pa, standard deviation of each pressure reading
+    seed: 0                      # of the noise
+    duration: 0.0                # s of model time, 0 = until stopped
+    status_period: 0.0           # s between status lines on stdout, 0 = none
+    calibration:                 # the emulated sensors: counts = (value - offset) / scale
+      position_scale: 1.0e-6
+      position_offset: 0.0
+      pressure_1_scale: 20.0
+      pressure_1_offset: 0.0
+      pressure_2_scale: 20.0
+      pressure_2_offset: 0.0
+
 reference_node:
   ros__parameters:
     profile: sine                # sine | hold | steps

@@ -32,6 +32,7 @@ class SampleCollector:
         self.states, self.pressures = {}, [{}, {}]
         self.diagnostics = []
         self.answer = answer
+        self.sent = 0
         node = ros.node
         self.command_pub = node.create_publisher(
             JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
@@ -50,10 +51,13 @@ class SampleCollector:
         stamp = interfaces.stamp_to_ns(msg.header.stamp)
         first = stamp not in self.states
         self.states[stamp] = (msg.position[0], msg.velocity[0], msg.effort[0])
-        if first and self.answer is not None:
-            voltage = self.answer(len(self.states) - 1, stamp)
+        # Answer only once the plant subscribes to our commands (a command sent before
+        # discovery completes is lost); ``sent`` numbers the commands the plant can see.
+        if first and self.answer is not None and self.command_pub.get_subscription_count():
+            voltage = self.answer(self.sent, stamp)
             if voltage is not None:
                 self.send(stamp, voltage)
+                self.sent += 1
 
     def send(self, stamp, voltage):
         cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
@@ -71,7 +75,7 @@ class SampleCollector:
 
 def test_lockstep_states_equal_the_offline_core_sample_for_sample(ros, launch):
     samples = 400
-    collector = SampleCollector(ros, answer=lambda k, stamp: scripted_voltage(k))
+    collector = SampleCollector(ros, answer=lambda k, stamp: scripted_voltage(stamp // 1_000_000))
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args',
                    '-p', 'clock_mode:=lockstep', '-p', 'lockstep_subscribers:=1')
     assert ros.spin_until(lambda: len(collector.states) > samples and all(
@@ -104,7 +108,9 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
             int(values['commands_received']) >= len(plan)
         return values if done else None
 
-    assert ros.spin_until(lambda: counters() is not None, timeout=30), plant.output()
+    assert ros.spin_until(lambda: counters() is not None, timeout=30), \
+        ({k: v for k, v in (collector.plant_values() or {}).items() if k.startswith("command")},
+         collector.sent, plant.output())
     values = counters()
     assert int(values['commands_received']) == len(plan)
     assert int(values['commands_nonfinite']) == 5

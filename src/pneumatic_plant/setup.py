@@ -22,6 +22,8 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_node = pneumatic_plant.plant_node:main',
+            'driver_node = pneumatic_plant.driver_node:main',
+            'device_emulator = pneumatic_plant.device_emulator:main',
         ],
     },
 )

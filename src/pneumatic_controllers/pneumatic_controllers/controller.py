@@ -33,6 +33,12 @@ class Controller:
         """Forget the memory of previous samples."""
         self._memory = None
 
+    def carry_memory_from(self, other):
+        """Continue from ``other``'s memory (a parameter change swaps in a new controller
+        of the same kind without losing, for example, the PID integral)."""
+        if type(other) is type(self):
+            self._memory = other._memory
+
     def term_names(self):
         """Names of the terms :meth:`update` returns, in a fixed order."""
         return tuple(self.TERM_NAMES) + ('saturated', 'invalid')

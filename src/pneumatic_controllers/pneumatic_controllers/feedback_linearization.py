@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneumatic_plant import model
+from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError, require
 
 from .controller import Controller, check_finite, check_output_limits, clamp
@@ -164,3 +165,11 @@ class FeedbackLinearization(Controller):
         return u, {'error': y_d - y, 'ddy': ddy, 'alpha': a, 'beta': b, 'v': v,
                    'u_conductance': u_conductance, 'u_unsat': u_unsat,
                    'beta_floored': float(floored), 'saturated': float(u != u_unsat)}
+
+
+def from_parameters(values):
+    """A :class:`FeedbackLinearization` from a node's flat parameters: its gains (fl_node in
+    config/nodes.yaml) and its own model (model.*, valve.*: config/axis.yaml by default)."""
+    params = AxisParameters.from_parameters(values)
+    return FeedbackLinearization(
+        params, FeedbackLinearizationGains.from_parameters(values, params.voltage_max))

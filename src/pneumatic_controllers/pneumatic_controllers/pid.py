@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass, replace
 
 from pneumatic_plant import model
+from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError
 
 from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
@@ -172,3 +173,9 @@ class Pid(Controller):
         self._memory = (candidate, signal, d_term)
         return u, {'error': error, 'p_term': p_term, 'i_term': i_term, 'd_term': d_term,
                    'u_unsat': u_unsat, 'saturated': float(u != u_unsat)}
+
+
+def from_parameters(values):
+    """A :class:`Pid` from a node's flat parameters (pid_node in config/nodes.yaml plus
+    the valve.* of config/axis.yaml)."""
+    return Pid(PidGains.from_parameters(values, AxisParameters.from_parameters(values)))

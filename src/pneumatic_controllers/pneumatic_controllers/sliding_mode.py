@@ -25,6 +25,7 @@ The acceleration ddy is not measured: it comes from the measured pressures throu
 from dataclasses import dataclass
 
 from pneumatic_plant import model
+from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError
 
 from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
@@ -94,3 +95,10 @@ class SlidingMode(Controller):
         return u, {'error': y_d - y, 'ddy': ddy, 'S': s, 'u_eq': u_eq, 'u_s': u_s,
                    'u_unsat': u_unsat, 'in_boundary_layer': float(abs(s) <= g.phi),
                    'saturated': float(u != u_unsat)}
+
+
+def from_parameters(values):
+    """A :class:`SlidingMode` from a node's flat parameters: its gains (smc_node in
+    config/nodes.yaml) and its own model for eq. (3) (config/axis.yaml by default)."""
+    params = AxisParameters.from_parameters(values)
+    return SlidingMode(params, SlidingModeGains.from_parameters(values, params.voltage_max))

@@ -36,9 +36,13 @@ class VelocityEstimator:
     """First-order low-pass filtered backward difference (see the module docstring)."""
 
     def __init__(self, cutoff_hz):
+        self.set_cutoff(cutoff_hz)
+        self.reset()
+
+    def set_cutoff(self, cutoff_hz):
+        """Change the cutoff (Hz), keeping the current estimate."""
         check_velocity_settings('estimated', cutoff_hz)
         self.tau = 1.0 / (2.0 * math.pi * float(cutoff_hz))
-        self.reset()
 
     def reset(self):
         self._previous = None

@@ -110,8 +110,9 @@ class PlantNode(Node):
         self.clock_pub = (self.create_publisher(Clock, interfaces.CLOCK_TOPIC,
                                                 interfaces.clock_publisher_qos())
                           if self.lockstep else None)
+        # Deep enough that a burst from a controller catching up is counted, not lost.
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos())
+                                 interfaces.control_subscriber_qos(depth=100))
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
 
         # Pre-built messages, filled in place each sample.

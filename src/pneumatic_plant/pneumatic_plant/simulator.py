@@ -18,12 +18,22 @@ import math
 
 from . import model
 
-#: Default largest stiffness * sub-step (RK4's stability limit on the real axis is 2.785).
+#: Default largest rate * sub-step for transient dynamics (:func:`substeps`).
 RATE_STEP_LIMIT = 1.0
 #: Default cap on the sub-steps of one period.
 MAX_SUBSTEPS = 1000
-import os
-CF = float(os.environ.get('CF', '1'))
+#: rate * sub-step allowed for chambers settled on the laminar branch, per unit of
+#: ``rate_step_limit``, never above 2.5 (RK4 is stable up to 2.785 on the real axis).
+SETTLED_STEP_FACTOR = 2.5
+#: Largest contact frequency * sub-step near an end stop, per unit of ``rate_step_limit``.
+CONTACT_STEP_FACTOR = 1.0 / 3.0
+#: Largest pressure change in one sub-step, as a fraction of the supply pressure, for a
+#: chamber that may cross the critical ratio b (where phi'' jumps), per unit of
+#: ``rate_step_limit``.
+CHOKE_STEP_FRACTION = 0.04
+#: Pa: bound on the estimated RK4 error of a chamber pressure over one period,
+#: n (lambda h)^4 h |dp/dt| / 120, at ``rate_step_limit`` = 1.
+PRESSURE_ERROR = 1.0
 
 
 class Simulator:
@@ -93,12 +103,51 @@ class Simulator:
         return model.pneumatic_force(self._params, self.state[2], self.state[3])
 
 
-def _make_advance(params, period, rate_step_limit, max_substeps):
-    """``advance(state, u) -> (state, n)``: one period of RK4 with ``n`` sub-steps.
+def substeps(params, state, u, period, rate_step_limit=RATE_STEP_LIMIT,
+             max_substeps=MAX_SUBSTEPS):
+    """The number n of RK4 sub-steps (h = period / n) for the next period: the readable
+    form of the rule that :class:`Simulator` applies (its fast copy must agree with this).
 
-    Every parameter is copied into a local of the closure once, here; the inner functions
-    repeat :func:`model.derivatives` and :func:`model.stiffness` term by term (same
+    With z = ``rate_step_limit`` and the rates of :func:`pneumatic_plant.model.step_rates`
+    over the period, h is the largest that satisfies all of
+
+    - transient rate * h <= z (accuracy of pressure transients and of the mechanics);
+    - settled rate * h <= min(2.5, SETTLED_STEP_FACTOR * z) (stability only: a chamber on
+      the laminar branch is within 0.1 % of its port pressure, a small-amplitude mode);
+    - contact frequency * h <= CONTACT_STEP_FACTOR * z (an impact resolved in time);
+    - per chamber that may cross the critical ratio b within the period (phi'' jumps
+      there, which costs RK4 its order): |dp_i/dt| * h <= CHOKE_STEP_FRACTION * z * p_s;
+    - per chamber, RK4's local error for a mode of rate lambda_i relaxing at |dp_i/dt|,
+      summed over the period, n (lambda_i h)^4 h |dp_i/dt| / 120 <= PRESSURE_ERROR, i.e.
+      lambda_i h <= z (120 PRESSURE_ERROR / (period |dp_i/dt|))^(1/4): a fast pressure
+      transient (a valve step, a chamber closing in on its port pressure where the flow
+      function is strongly curved) gets steps short against its own time scale;
+
+    at least 1, at most ``max_substeps``.
+    """
+    rates = model.step_rates(params, state, u, period)
+    z = rate_step_limit
+    n = max(1,
+            math.ceil(period * rates.transient / z),
+            math.ceil(period * rates.settled / min(2.5, SETTLED_STEP_FACTOR * z)),
+            math.ceil(period * rates.contact / (CONTACT_STEP_FACTOR * z)),
+            *(math.ceil(period * rate / z
+                        * (period * speed / (120.0 * PRESSURE_ERROR)) ** 0.25)
+              for rate, speed, _ in rates.chambers),
+            *(math.ceil(period * speed / (CHOKE_STEP_FRACTION * z * params.supply_pressure))
+              for _, speed, crosses in rates.chambers if crosses))
+    return min(n, max_substeps)
+
+
+def _make_advance(params, period, rate_step_limit, max_substeps):
+    """``advance(state, u) -> (state, n)``: one period of RK4 with n = :func:`substeps`.
+
+    Every parameter is copied into a local of the closure once, here; ``rhs`` repeats
+    :func:`model.derivatives` and the rule repeats :func:`substeps` term by term (same
     equations, same branches) without attribute look-ups, calls or tuples in between.
+    ``rhs`` takes the valve as the flow coefficient g = |u| rho0 and the port pressure each
+    chamber is connected to (p_s when filled, p_atm when exhausted); the flow into a chamber
+    is then g * q with q = p_port phi(p / p_port) from the port, or -p phi(p_port / p) back.
     """
     sqrt = math.sqrt
     exp = math.exp
@@ -127,14 +176,21 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
     b = params.critical_pressure_ratio
     r_lam = params.laminar_pressure_ratio
     inv_1mb = 1.0 / (1.0 - b)
+    inv_b = 1.0 / b
     s_lam = (r_lam - b) * inv_1mb
     phi_lam = sqrt(1.0 - s_lam * s_lam)
     inv_1mr = 1.0 / (1.0 - r_lam)
+    slope_lam = model.flow_function_slope(1.0, b, r_lam)
     k_stop = params.end_stop_stiffness
     c_stop = params.end_stop_damping
     inv_depth = 1.0 / params.end_stop_damping_depth
-    slope_lam = model.flow_function_slope(1.0, b, r_lam)
     t = period
+    # the limits of substeps(), as sub-step counts per unit rate or pressure speed
+    per_transient = t / rate_step_limit
+    per_settled = t / min(2.5, SETTLED_STEP_FACTOR * rate_step_limit)
+    per_contact = t / (CONTACT_STEP_FACTOR * rate_step_limit)
+    per_error = t / rate_step_limit * (t / (120.0 * PRESSURE_ERROR)) ** 0.25
+    per_choke = t / (CHOKE_STEP_FRACTION * rate_step_limit * p_s)
 
     def rhs(y, v, p1, p2, g, port1, port2):
         # model.chamber_volumes
@@ -144,7 +200,7 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
         vol2 = v20 + a2 * (stroke - y)
         if vol2 < v2_floor:
             vol2 = v2_floor
-        # model.orifice_flow from the port into each chamber, divided by u rho0
+        # model.orifice_flow from each port into its chamber, divided by g
         if port1 >= p1:
             r = p1 / port1
             if r <= b:
@@ -181,12 +237,12 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
                 q2 = -p2 * sqrt(1.0 - s * s)
             else:
                 q2 = -p2 * (phi_lam * (1.0 - r) * inv_1mr)
-        # model.friction_force
+        # model.pneumatic_force - model.friction_force
         force = a1 * p1 - a2 * p2 - f_atm - viscous * v
         if nonlinear_friction:
             w = v * inv_v_stribeck
             force -= (coulomb + stribeck * exp(-w * w)) * tanh(v * inv_v_smooth)
-        # model.end_stop_force
+        # + model.end_stop_force
         if y < 0.0:
             ramp = -y * inv_depth
             stop = -k_stop * y - c_stop * (ramp if ramp < 1.0 else 1.0) * v
@@ -201,75 +257,92 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
                 gamma / vol1 * (rt * (g * q1) - a1 * v * p1),
                 gamma / vol2 * (rt * (g * q2) + a2 * v * p2))
 
+    def chamber_rate(p, dp, port, area, volume, floor, flow, reach, speed):
+        """(rate, settled, n) of one chamber: model.step_rates, and the sub-steps its
+        pressure-error and choke-crossing limits ask for."""
+        travel = dp * t if dp >= 0.0 else -dp * t
+        if port >= p:
+            near, far = p + travel, p - travel
+            r = near / port if near < port else 1.0
+            settled = far / port > r_lam
+        else:
+            near, far = p - travel, p + travel
+            r = port / near if near > port else 1.0
+            settled = port / far > r_lam
+        if r <= b:
+            slope = 0.0
+        elif r <= r_lam:
+            s = (r - b) * inv_1mb
+            slope = s / ((1.0 - b) * sqrt(1.0 - s * s))
+        else:
+            slope = slope_lam
+        smallest = volume - area * reach
+        if smallest < floor:
+            smallest = floor
+        rate = gamma / smallest * (flow * (1.0 + slope) + area * speed)
+        # sub-steps for the error bound, and for crossing b if that is in reach
+        n = ceil(rate * per_error * sqrt(sqrt(travel / t)))
+        if (far <= b * port <= near or near <= b * port <= far
+                or far <= port * inv_b <= near or near <= port * inv_b <= far):
+            m = ceil(travel / t * per_choke)
+            if m > n:
+                n = m
+        return rate, settled, n
+
     def advance(state, u):
         y, v, p1, p2 = state
         if u >= 0.0:
             g, port1, port2 = u * rho0, p_s, p_atm
         else:
             g, port1, port2 = -u * rho0, p_atm, p_s
-        d1, d2, d3, d4 = k1 = rhs(y, v, p1, p2, g, port1, port2)
-        # model.stiffness(params, state, u, period), with the derivative k1 at hand
-        reach = (v if v >= 0.0 else -v) * t + 0.5 * (d2 if d2 >= 0.0 else -d2) * t * t
-        speed = (v if v >= 0.0 else -v) + (d2 if d2 >= 0.0 else -d2) * t
-        flow = g * rt
+        d1, d2, d3, d4 = rhs(y, v, p1, p2, g, port1, port2)
+        # substeps(): model.step_rates over the period, with the derivative at hand
+        speed = v if v >= 0.0 else -v
+        accel = d2 if d2 >= 0.0 else -d2
+        reach = speed * t + 0.5 * accel * t * t
+        speed += accel * t
         vol1 = v10 + a1 * y
         if vol1 < v1_floor:
             vol1 = v1_floor
         vol2 = v20 + a2 * (stroke - y)
         if vol2 < v2_floor:
             vol2 = v2_floor
-        # chamber 1: the pressure nearest its port reachable in the period
-        reach_p = (d3 if d3 >= 0.0 else -d3) * t
-        if port1 >= p1:
-            near = p1 + reach_p
-            r = near / port1 if near < port1 else 1.0
-        else:
-            near = p1 - reach_p
-            r = port1 / near if near > port1 else 1.0
-        if r <= b:
-            slope = 0.0
-        elif r <= r_lam:
-            s = (r - b) * inv_1mb
-            slope = s / ((1.0 - b) * sqrt(1.0 - s * s))
-        else:
-            slope = slope_lam
-        smallest = vol1 - a1 * reach
-        if smallest < v1_floor:
-            smallest = v1_floor
-        rate = gamma / smallest * (flow * (1.0 + slope) + a1 * speed)
-        # chamber 2
-        reach_p = (d4 if d4 >= 0.0 else -d4) * t
-        if port2 >= p2:
-            near = p2 + reach_p
-            r = near / port2 if near < port2 else 1.0
-        else:
-            near = p2 - reach_p
-            r = port2 / near if near > port2 else 1.0
-        if r <= b:
-            slope = 0.0
-        elif r <= r_lam:
-            s = (r - b) * inv_1mb
-            slope = s / ((1.0 - b) * sqrt(1.0 - s * s))
-        else:
-            slope = slope_lam
-        smallest = vol2 - a2 * reach
-        if smallest < v2_floor:
-            smallest = v2_floor
-        rate2 = gamma / smallest * (flow * (1.0 + slope) + a2 * speed)
-        if rate2 > rate:
-            rate = rate2
         spring = gamma * (a1 * a1 * p1 / vol1 + a2 * a2 * p2 / vol2)
-        rate2 = viscous * inv_mass + (sqrt(spring * inv_mass) if spring > 0.0 else 0.0)
-        if rate2 > rate:
-            rate = rate2
+        transient = viscous * inv_mass + (sqrt(spring * inv_mass) if spring > 0.0 else 0.0)
+        settled = 0.0
+        flow = g * rt
+        rate, on_laminar, n_pressure = chamber_rate(p1, d3, port1, a1, vol1, v1_floor, flow,
+                                                    reach, speed)
+        if on_laminar:
+            settled = rate
+        elif rate > transient:
+            transient = rate
+        rate, on_laminar, m = chamber_rate(p2, d4, port2, a2, vol2, v2_floor, flow,
+                                           reach, speed)
+        if on_laminar:
+            if rate > settled:
+                settled = rate
+        elif rate > transient:
+            transient = rate
+        if m > n_pressure:
+            n_pressure = m
+        n = ceil(transient * per_transient)
+        if n_pressure > n:
+            n = n_pressure
         if y - reach < 0.0 or y + reach > stroke:
-            rate2 = CF * sqrt((k_stop + c_stop * speed * inv_depth) * inv_mass)
-            if rate2 > rate:
-                rate = rate2
-            if c_stop * inv_mass > rate:
-                rate = c_stop * inv_mass
-        n = ceil(rate * t / rate_step_limit)
-        n = 1 if n < 1 else (max_substeps if n > max_substeps else n)
+            m = ceil(sqrt((k_stop + c_stop * speed * inv_depth) * inv_mass) * per_contact)
+            if m > n:
+                n = m
+            if c_stop * inv_mass > settled:
+                settled = c_stop * inv_mass
+        m = ceil(settled * per_settled)
+        if m > n:
+            n = m
+        if n < 1:
+            n = 1
+        elif n > max_substeps:
+            n = max_substeps
+        # classic RK4, n sub-steps of h
         h = t / n
         half = 0.5 * h
         sixth = h / 6.0

@@ -35,7 +35,8 @@ def resolve_ipv4(host, name):
     try:
         return str(ipaddress.IPv4Address(host))
     except ValueError:
-        pass
+        if not isinstance(host, str) or not host or all(c.isdigit() or c == '.' for c in host):
+            raise ConfigError(f'parameter "{name}" = {host!r} is not an IPv4 address') from None
     try:
         return socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0]
     except (socket.gaierror, UnicodeError, IndexError) as exc:

@@ -1,0 +1,59 @@
+"""A controller and the simulated axis in one loop, without ROS (the lockstep loop's twin).
+
+Sample k is the state at t_k = k * period; the controller answers it with the reference at
+t_k, and the voltage is held over [t_k, t_{k+1}] (what plant_node does in lockstep).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneumatic_plant.simulator import Simulator
+
+
+@dataclass
+class LoopResult:
+    """Per-sample arrays of one run: time s, reference and measured position m,
+    error e = y_d - y m, voltage V, and each controller term by name."""
+
+    t: np.ndarray
+    y_d: np.ndarray
+    y: np.ndarray
+    error: np.ndarray
+    voltage: np.ndarray
+    terms: dict
+
+    def steady_state(self, after=1.0):
+        """(max |e|, RMS e) in m over t >= ``after`` s."""
+        tail = self.error[self.t >= after]
+        return float(np.max(np.abs(tail))), float(np.sqrt(np.mean(tail * tail)))
+
+
+def run(controller, profile, params, duration, period=1e-3, initial_state=None,
+        velocity_estimator=None):
+    """Simulate ``duration`` s; returns a :class:`LoopResult`.
+
+    :param controller: any controller of this package (``update(sample, reference, dt)``).
+    :param profile: reference profile (``evaluate(t)``).
+    :param params: AxisParameters of the simulated plant (the controller may have its own).
+    :param velocity_estimator: when given, the controller sees its estimate instead of
+        the simulated velocity (a rig that measures position only).
+    """
+    simulator = Simulator(params, period)
+    simulator.reset(initial_state)
+    steps = int(round(duration / period))
+    t = np.arange(steps) * period
+    y_d, y, voltage = np.empty(steps), np.empty(steps), np.empty(steps)
+    terms = {name: np.empty(steps) for name in controller.term_names()}
+    state = simulator.state
+    for k in range(steps):
+        dt = period if k else 0.0
+        reference = profile.evaluate(t[k])
+        sample = state
+        if velocity_estimator is not None:
+            sample = (state[0], velocity_estimator.update(state[0], dt), state[2], state[3])
+        voltage[k], values = controller.update(sample, reference, dt)
+        for name, value in values.items():
+            terms[name][k] = value
+        y_d[k], y[k] = reference[0], state[0]
+        state = simulator.step(voltage[k])
+    return LoopResult(t, y_d, y, y_d - y, voltage, terms)

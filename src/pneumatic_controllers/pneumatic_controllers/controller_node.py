@@ -1,0 +1,283 @@
+"""The ROS shell the three controller nodes share: samples in, one command per sample out.
+
+Subscribes ``state``, ``chamber_1/pressure``, ``chamber_2/pressure`` and ``reference``
+(docs/interfaces.md). When the three parts of one sample (same stamp) are in and the
+reference covers that stamp (:class:`pneumatic_controllers.sample_sync.SampleSync`), the
+control law runs once for that sample and ``valve/command`` is published with the sample's
+stamp. Not on a timer: the plant's samples set the pace, in realtime and in lockstep.
+
+* A re-sent sample (same stamp; lockstep) gets the cached command again, the law's memory
+  untouched, so two lockstep runs give the same command sequence.
+* Realtime: a sample whose parts are not all in within ``controller.sync_timeout`` s is
+  skipped and counted.
+* No sample for ``controller.stale_timeout`` s (wall clock): 0 V is published once (stamped
+  with the last answered sample) and the node waits. A gap of more than stale_timeout
+  between consecutive sample stamps resets the law's memory (the loop was open).
+* NaN/inf in a sample gives 0 V (counted); a malformed or non-finite reference message is
+  rejected (counted).
+* ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
+  stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
+  about once a second.
+* Every parameter can change at runtime (``ros2 param set``); the whole set is validated,
+  a rejected change says why and keeps the old values; the law keeps its memory (the PID
+  integral) across a change.
+"""
+import math
+from dataclasses import dataclass
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant.node_support import ParameterBinding
+from pneumatic_plant.params import ConfigError, load_parameters, require
+
+from .sample_sync import SampleSync
+from .trajectory import ReferenceBuffer
+from .velocity import VelocityEstimator, check_velocity_settings
+
+DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """A controller node's parameters: its law plus the ``controller.*`` settings."""
+
+    law: object
+    velocity_source: str
+    velocity_filter_cutoff: float
+    stale_timeout: float
+    sync_timeout: float
+    diagnostics_decimation: int
+
+    @classmethod
+    def from_parameters(cls, values, build_law):
+        source = require(values, 'controller.velocity_source', str)
+        cutoff = values.get('controller.velocity_filter_cutoff')
+        check_velocity_settings(source, cutoff)
+        settings = cls(build_law(values), source, float(cutoff),
+                       require(values, 'controller.stale_timeout'),
+                       require(values, 'controller.sync_timeout'),
+                       require(values, 'controller.diagnostics_decimation', int))
+        for name in ('stale_timeout', 'sync_timeout'):
+            value = getattr(settings, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f'parameter "controller.{name}" = {value!r}: must be > 0 s')
+        if settings.diagnostics_decimation < 1:
+            raise ConfigError('parameter "controller.diagnostics_decimation" = '
+                              f'{settings.diagnostics_decimation!r}: must be >= 1')
+        return settings
+
+
+def _joint_value(msg, field, name):
+    """msg.<field>[index of ``name``] (index 0 when names are absent), or None."""
+    values = getattr(msg, field)
+    index = msg.name.index(name) if name in msg.name else (0 if not msg.name else None)
+    if index is None or index >= len(values):
+        return None
+    return float(values[index])
+
+
+class ControllerNode(Node):
+    """Base of pid_node, fl_node and smc_node; subclasses set ``node_name`` and
+    ``build_law`` (values -> controller, e.g. :func:`pneumatic_controllers.pid.from_parameters`)."""
+
+    node_name = None
+
+    @staticmethod
+    def build_law(values):
+        raise NotImplementedError
+
+    def __init__(self):
+        super().__init__(self.node_name)
+        self.exit_code = 0
+        self._binding = ParameterBinding(
+            self, lambda values: ControllerSettings.from_parameters(values, self.build_law),
+            on_change=self._on_settings, extra=load_parameters(self.node_name))
+        self.settings = settings = self._binding.value
+        self.law = settings.law
+        self.term_names = list(self.law.term_names())
+        self.estimator = VelocityEstimator(settings.velocity_filter_cutoff)
+        self.sync = SampleSync(settings.sync_timeout, restart_gap=settings.stale_timeout)
+        self.reference = ReferenceBuffer()
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+
+        self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
+                             velocity_estimated=0, stale_events=0, memory_resets=0,
+                             references_received=0, references_rejected=0,
+                             malformed_messages=0)
+        self._last_stamp = None
+        self._last_sample_wall = None
+        self._stale_reported = False
+        self._waiting_logged = None
+
+        control_qos = interfaces.control_subscriber_qos()
+        self.command_pub = self.create_publisher(
+            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+        self.terms_pub = self.create_publisher(JointState, '~/terms', 10)
+        self.diag_pub = self.create_publisher(
+            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state, control_qos)
+        for index, topic in enumerate(interfaces.PRESSURE_TOPICS):
+            self.create_subscription(
+                FluidPressure, topic, lambda msg, part=f'p{index + 1}': self._on_pressure(msg, part),
+                control_qos)
+        self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
+                                 interfaces.reference_qos())
+        self._command_msg = JointState(name=[interfaces.VALVE_NAME])
+        self._terms_msg = JointState(name=self.term_names)
+        self._stale_timer = self.create_timer(settings.stale_timeout / 4.0, self._on_watchdog,
+                                              clock=self._wall)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=self._wall)
+        self.get_logger().info(
+            f'{type(self.law).__name__} ready: waiting for samples on {interfaces.STATE_TOPIC} '
+            f'and the reference on {interfaces.REFERENCE_TOPIC}')
+
+    # -- parameters ------------------------------------------------------------------
+    def _on_settings(self, settings):
+        settings.law.carry_memory_from(self.law)
+        self.settings, self.law = settings, settings.law
+        self.estimator.set_cutoff(settings.velocity_filter_cutoff)
+        self.sync.sync_timeout = settings.sync_timeout
+        self.sync.restart_gap_ns = int(settings.stale_timeout * 1e9)
+
+    # -- inputs ----------------------------------------------------------------------
+    def _now(self):
+        return self._wall.now().nanoseconds * 1e-9
+
+    def _on_state(self, msg):
+        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        y = _joint_value(msg, 'position', interfaces.JOINT_NAME)
+        if y is None:
+            self.counters['malformed_messages'] += 1
+            y = math.nan                 # answered with 0 V: the plant still gets an answer
+        dy = _joint_value(msg, 'velocity', interfaces.JOINT_NAME)
+        now = self._now()
+        self._last_sample_wall = now
+        self._stale_reported = False
+        event, cached = self.sync.offer(stamp, 'state', (y, dy), now)
+        if event == 'repeat':
+            self._publish_command(stamp, cached)
+            return
+        if event == 'restart':
+            self._reset_memory('the sample stamps jumped back: the plant restarted')
+            self._last_stamp = None
+        self._process(now)
+
+    def _on_pressure(self, msg, part):
+        now = self._now()
+        self.sync.offer(interfaces.stamp_to_ns(msg.header.stamp), part,
+                        float(msg.fluid_pressure), now)
+        self._process(now)
+
+    def _on_reference(self, msg):
+        self.counters['references_received'] += 1
+        try:
+            if interfaces.JOINT_NAME not in msg.joint_names:
+                raise ValueError(f'no joint "{interfaces.JOINT_NAME}" in {list(msg.joint_names)}')
+            j = list(msg.joint_names).index(interfaces.JOINT_NAME)
+            start = interfaces.stamp_to_ns(msg.header.stamp)
+            points = msg.points
+            stamps = [start + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                      for p in points]
+            columns = [[p.positions[j] for p in points], [p.velocities[j] for p in points],
+                       [p.accelerations[j] for p in points], [p.effort[j] for p in points]]
+            self.reference.insert(stamps, *columns)
+        except (ValueError, IndexError) as exc:
+            self.counters['references_rejected'] += 1
+            self.get_logger().warn(f'reference message rejected: {exc}',
+                                   throttle_duration_sec=5.0)
+            return
+        self._process(self._now())
+
+    # -- the control step ------------------------------------------------------------
+    def _process(self, now):
+        self.sync.expire(now)
+        for stamp, parts in self.sync.take_ready(self.reference.covers):
+            self._answer(stamp, parts)
+        waiting = self.sync.waiting()
+        if waiting and not self.reference.covers(waiting[-1]) and self._waiting_logged is None:
+            self._waiting_logged = waiting[-1]
+            self.get_logger().info(
+                f'sample at t = {waiting[-1] * 1e-9:.3f} s waits for a reference covering it',
+                throttle_duration_sec=5.0)
+        prune_before = waiting[0] if waiting else self._last_stamp
+        if prune_before is not None:
+            self.reference.prune(prune_before)
+
+    def _answer(self, stamp, parts):
+        settings = self.settings
+        dt = 0.0 if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
+        if dt > settings.stale_timeout:
+            self._reset_memory(f'{dt:.3f} s since the previous sample')
+            dt = 0.0
+        self._last_stamp = stamp
+        self._waiting_logged = None
+        y, dy_measured = parts['state']
+        dy = self.estimator.update(y, dt)
+        if settings.velocity_source == 'measured' and dy_measured is not None:
+            dy = dy_measured
+        else:
+            self.counters['velocity_estimated'] += 1
+        voltage, terms = self.law.update((y, dy, parts['p1'], parts['p2']),
+                                         self.reference.sample(stamp), dt)
+        self.sync.answered(stamp, voltage)
+        self._publish_command(stamp, voltage)
+        self.counters['samples_answered'] += 1
+        if terms['invalid']:
+            self.counters['invalid_samples'] += 1
+            self.get_logger().warn(f'non-finite input at t = {stamp * 1e-9:.3f} s: 0 V',
+                                   throttle_duration_sec=5.0)
+        if terms['saturated']:
+            self.counters['saturated_samples'] += 1
+        if self.counters['samples_answered'] % settings.diagnostics_decimation == 0:
+            msg = self._terms_msg
+            interfaces.set_stamp(msg.header.stamp, stamp)
+            msg.position = [float(terms[name]) for name in self.term_names]
+            self.terms_pub.publish(msg)
+
+    def _publish_command(self, stamp, voltage):
+        msg = self._command_msg
+        interfaces.set_stamp(msg.header.stamp, stamp)
+        msg.effort = [float(voltage)]
+        self.command_pub.publish(msg)
+
+    def _reset_memory(self, why):
+        self.law.reset()
+        self.estimator.reset()
+        self.counters['memory_resets'] += 1
+        self.get_logger().info(f'controller memory reset: {why}')
+
+    # -- watchdog and diagnostics ----------------------------------------------------
+    def _on_watchdog(self):
+        now = self._now()
+        self.sync.expire(now)
+        if self._last_sample_wall is None or self._stale_reported:
+            return
+        if now - self._last_sample_wall > self.settings.stale_timeout:
+            self._stale_reported = True
+            self.counters['stale_events'] += 1
+            if self._last_stamp is not None:
+                self._publish_command(self._last_stamp, 0.0)
+            self.get_logger().warn(
+                f'no sample for {self.settings.stale_timeout:g} s: valve command 0 V, waiting')
+
+    def _publish_diagnostics(self):
+        sync = self.sync.counters
+        values = dict(self.counters)
+        values.update(parts_received=sync.parts_received, repeats=sync.repeats,
+                      late_parts=sync.late, sync_timeouts=sync.sync_timeouts,
+                      superseded=sync.superseded, waiting_overflow=sync.overflow,
+                      restarts=sync.restarts, waiting=len(self.sync.waiting()),
+                      last_sample_time_s=(self._last_stamp or 0) * 1e-9,
+                      law=type(self.law).__name__)
+        bad = (self.counters['invalid_samples'] or self.counters['references_rejected']
+               or sync.sync_timeouts or sync.superseded or self._stale_reported)
+        message = 'stale: no samples' if self._stale_reported else (
+            'samples skipped or invalid' if bad else 'ok')
+        self.diag_pub.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f'{self.get_name()}: control', diagnostics.WARN if bad
+                               else diagnostics.OK, message, values)))

@@ -1,0 +1,179 @@
+"""reference_node: publishes the reference trajectory ahead of the plant's samples.
+
+Every ``publish_period`` s (ROS time) a trajectory_msgs/JointTrajectory on ``reference``
+(joint ``piston``; point i at header.stamp + time_from_start; positions, velocities,
+accelerations, and effort = jerk) with points every ``sample_period`` s on the grid
+k * sample_period, covering at least [now, now + horizon]. The profile
+(:mod:`pneumatic_controllers.profiles`) is evaluated at t - origin:
+
+* with ``use_sim_time:=true`` (lockstep: the plant publishes /clock) the origin is
+  simulated time 0, and the node follows /clock itself: the first message goes out as soon
+  as the first /clock arrives, and later ones when /clock passes their due time. While
+  simulated time stands still (the plant waits for a command) the latest message is
+  re-sent every ``RESEND_PERIOD`` s of wall time, so a controller that joined late still
+  gets it;
+* otherwise (realtime) a timer on the system clock drives it, and the origin is the grid
+  instant at which the node started.
+
+A parameter change applies from the next message on (the new profile replaces the old
+from that message's first point).
+"""
+import math
+import sys
+from dataclasses import dataclass
+
+from builtin_interfaces.msg import Duration
+from rclpy.clock import Clock as RclClock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant.node_support import ParameterBinding, run
+from pneumatic_plant.params import ConfigError, load_parameters, require
+
+from . import profiles
+
+RESEND_PERIOD = 0.1        # s, wall clock
+DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    """The reference node's parameters (config/nodes.yaml ``reference_node``)."""
+
+    profile: object
+    sample_period: float
+    horizon: float
+    publish_period: float
+
+    @classmethod
+    def from_parameters(cls, values):
+        settings = cls(profiles.from_parameters(values), require(values, 'sample_period'),
+                       require(values, 'horizon'), require(values, 'publish_period'))
+        for name in ('sample_period', 'horizon', 'publish_period'):
+            value = getattr(settings, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f'parameter "{name}" = {value!r}: must be > 0 s')
+        if settings.sample_period < 1e-6:
+            raise ConfigError(f'parameter "sample_period" = {settings.sample_period!r}: '
+                              'must be >= 1e-6 s')
+        if not settings.horizon > settings.publish_period:
+            raise ConfigError(f'parameter "horizon" = {settings.horizon!r}: must exceed '
+                              f'publish_period = {settings.publish_period!r}, or the '
+                              'reference would not always be ahead of the samples')
+        if 'model.stroke' in values:
+            stroke = require(values, 'model.stroke')
+            low, high = settings.profile.bounds()
+            if low < 0.0 or high > stroke:
+                raise ConfigError(
+                    f'parameter "profile" = {values.get("profile")!r}: reaches [{low:g}, '
+                    f'{high:g}] m, outside the stroke [0, model.stroke = {stroke:g}] m')
+        return settings
+
+    @property
+    def sample_period_ns(self):
+        return round(self.sample_period * 1e9)
+
+
+class ReferenceNode(Node):
+    """See the module docstring."""
+
+    node_name = 'reference_node'
+
+    def __init__(self):
+        super().__init__(self.node_name)
+        self.exit_code = 0
+        self._binding = ParameterBinding(self, ReferenceSettings.from_parameters,
+                                         on_change=self._on_settings,
+                                         extra=load_parameters(self.node_name))
+        self.settings = self._binding.value
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.publisher = self.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                               interfaces.reference_qos())
+        self.diag_pub = self.create_publisher(
+            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        self.origin_ns = None
+        self.next_due_ns = None
+        self.latest_ns = None            # latest time seen
+        self._message = None             # latest message published
+        self._resent_at_ns = None        # latest time at the last (re-)send
+        self.messages_published = 0
+        self.resends = 0
+        wall = RclClock(clock_type=ClockType.STEADY_TIME)
+        if self.sim_time:
+            self.create_subscription(Clock, interfaces.CLOCK_TOPIC,
+                                     lambda msg: self._tick(interfaces.stamp_to_ns(msg.clock)),
+                                     interfaces.clock_publisher_qos())
+            self.create_timer(RESEND_PERIOD, self._resend_if_stalled, clock=wall)
+        else:
+            self.create_timer(self.settings.publish_period,
+                              lambda: self._tick(self.get_clock().now().nanoseconds))
+            self._tick(self.get_clock().now().nanoseconds)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
+        self.get_logger().info(
+            f'{type(self.settings.profile).__name__} reference on {interfaces.REFERENCE_TOPIC}, '
+            f'{"simulated time (/clock)" if self.sim_time else "system time"}')
+
+    def _on_settings(self, settings):
+        self.settings = settings
+        self.next_due_ns = None          # publish with the new settings at the next tick
+
+    def _tick(self, now_ns):
+        """Publish if a message is due at ``now_ns`` (ns of ROS time)."""
+        if self.latest_ns is not None and now_ns < self.latest_ns:
+            self.get_logger().info('time jumped back: the reference starts again')
+            self.origin_ns = self.next_due_ns = None
+        self.latest_ns = now_ns
+        step = self.settings.sample_period_ns
+        if self.origin_ns is None:
+            self.origin_ns = 0 if self.sim_time else (now_ns // step) * step
+        if self.next_due_ns is not None and now_ns < self.next_due_ns:
+            return
+        self._publish(now_ns)
+        period = round(self.settings.publish_period * 1e9)
+        self.next_due_ns = (now_ns // period + 1) * period
+
+    def _publish(self, now_ns):
+        settings, step = self.settings, self.settings.sample_period_ns
+        first = now_ns // step
+        last = -(-(now_ns + round(settings.horizon * 1e9)) // step)   # ceil
+        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+        interfaces.set_stamp(msg.header.stamp, first * step)
+        evaluate = settings.profile.evaluate
+        points = []
+        for k in range(first, last + 1):
+            y, dy, ddy, dddy = evaluate((k * step - self.origin_ns) / 1e9)
+            offset = (k - first) * step
+            points.append(JointTrajectoryPoint(
+                positions=[y], velocities=[dy], accelerations=[ddy], effort=[dddy],
+                time_from_start=Duration(sec=offset // 1_000_000_000,
+                                         nanosec=offset % 1_000_000_000)))
+        msg.points = points
+        self.publisher.publish(msg)
+        self._message, self._resent_at_ns = msg, now_ns
+        self.messages_published += 1
+
+    def _resend_if_stalled(self):
+        """Simulated time has not moved since the last (re-)send: send the message again."""
+        if self._message is not None and self.latest_ns == self._resent_at_ns:
+            self.publisher.publish(self._message)
+            self.resends += 1
+        self._resent_at_ns = self.latest_ns
+
+    def _publish_diagnostics(self):
+        values = {'profile': type(self.settings.profile).__name__,
+                  'messages_published': self.messages_published, 'resends': self.resends,
+                  'time_s': (self.latest_ns or 0) * 1e-9,
+                  'origin_s': (self.origin_ns or 0) * 1e-9}
+        self.diag_pub.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f'{self.get_name()}: reference', diagnostics.OK, 'ok', values)))
+
+
+def main(args=None):
+    return run(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,421 @@
+"""Decoding the raw CDR bytes of the contract's messages, without ROS.
+
+ROS 2 serializes a message as a 4-byte encapsulation header (``00 01 00 00`` = plain CDR,
+little endian) followed by XCDR1 data in which every primitive is aligned to its own size,
+counted from the first byte *after* the header. Strings are a uint32 length (including the
+terminating NUL) and the bytes; sequences a uint32 count and the elements. Padding bytes
+are not initialized by the serializer and may hold anything; a buffer may also carry a few
+bytes past the message's end.
+
+Two ways in:
+
+* one message at a time (:func:`decode_joint_state`, :func:`decode_fluid_pressure`,
+  :func:`decode_joint_trajectory`, :func:`decode_clock`, :func:`header_stamp_ns`), with
+  :mod:`struct`; used by the evaluator node for each message it receives;
+* many messages of one topic at once (:func:`joint_state_arrays`,
+  :func:`fluid_pressure_arrays`), with numpy: the messages lie anywhere in one byte buffer
+  (a decompressed MCAP chunk) and every field is gathered at offsets computed for all
+  messages together. A single-joint JointState has a fixed layout once the lengths of its
+  frame_id and joint name are known, and FluidPressure once frame_id's is; messages that
+  do not fit (several joints) go through the one-message decoder, so every message is
+  decoded either way.
+
+Times are integer nanoseconds (``sec * 1e9 + nanosec``).
+"""
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Encapsulation header of little-endian plain CDR (the only one ROS 2 writes on x86/ARM).
+CDR_LE_HEADER = b'\x00\x01'
+ENCAPSULATION_SIZE = 4
+
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_F64 = struct.Struct('<d')
+_F64_PAIR = struct.Struct('<dd')
+
+
+class CdrError(ValueError):
+    """The bytes are not a valid CDR serialization of the expected message type."""
+
+
+def _check_encapsulation(data):
+    if len(data) < ENCAPSULATION_SIZE:
+        raise CdrError(f'{len(data)} bytes is shorter than the CDR encapsulation header')
+    if bytes(data[:2]) != CDR_LE_HEADER:
+        raise CdrError(f'unsupported CDR encapsulation {bytes(data[:2]).hex()} '
+                       '(only little-endian plain CDR, 0001, is read)')
+
+
+class _Cursor:
+    """Reads XCDR1 little-endian primitives from ``data``, aligned relative to byte 4."""
+
+    __slots__ = ('data', 'pos', 'end')
+
+    def __init__(self, data):
+        _check_encapsulation(data)
+        self.data = data
+        self.pos = ENCAPSULATION_SIZE
+        self.end = len(data)
+
+    def align(self, size):
+        self.pos += (-(self.pos - ENCAPSULATION_SIZE)) % size
+
+    def _take(self, size):
+        start = self.pos
+        if start + size > self.end:
+            raise CdrError(f'message ends at byte {self.end}, needed {start + size}')
+        self.pos = start + size
+        return start
+
+    def u32(self):
+        self.align(4)
+        return _U32.unpack_from(self.data, self._take(4))[0]
+
+    def stamp_ns(self):
+        self.align(4)
+        sec, nanosec = _STAMP.unpack_from(self.data, self._take(8))
+        return sec * 1_000_000_000 + nanosec
+
+    def string(self):
+        length = self.u32()
+        start = self._take(length)
+        raw = bytes(self.data[start:start + length])
+        return raw[:-1].decode('utf-8', errors='replace') if length else ''
+
+    def strings(self):
+        return [self.string() for _ in range(self.u32())]
+
+    def f64(self):
+        self.align(8)
+        return _F64.unpack_from(self.data, self._take(8))[0]
+
+    def f64_sequence(self):
+        count = self.u32()
+        if count == 0:
+            return ()
+        self.align(8)
+        start = self._take(8 * count)
+        return struct.unpack_from(f'<{count}d', self.data, start)
+
+
+@dataclass(frozen=True)
+class JointState:
+    """sensor_msgs/JointState (stamp in ns; arrays as tuples, possibly empty)."""
+
+    stamp_ns: int
+    frame_id: str
+    name: list
+    position: tuple
+    velocity: tuple
+    effort: tuple
+
+    def value(self, field, joint):
+        """``field`` ('position', 'velocity', 'effort') of ``joint`` (name), NaN if absent."""
+        values = getattr(self, field)
+        index = self.name.index(joint) if joint in self.name else 0
+        return float(values[index]) if index < len(values) else float('nan')
+
+
+@dataclass(frozen=True)
+class FluidPressure:
+    """sensor_msgs/FluidPressure: fluid_pressure in Pa, variance in Pa^2."""
+
+    stamp_ns: int
+    frame_id: str
+    fluid_pressure: float
+    variance: float
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """trajectory_msgs/JointTrajectory as arrays of shape (points, joints).
+
+    ``times_ns`` is each point's absolute time, header stamp + time_from_start. A field
+    a point leaves empty is NaN (the contract sends all four, effort = jerk).
+    """
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: list
+    times_ns: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    effort: np.ndarray
+
+    def joint(self, name):
+        """(times_ns, y, dy, ddy, dddy) of joint ``name``; KeyError when it is absent."""
+        if name not in self.joint_names:
+            raise KeyError(name)
+        j = self.joint_names.index(name)
+        return (self.times_ns, self.positions[:, j], self.velocities[:, j],
+                self.accelerations[:, j], self.effort[:, j])
+
+
+def header_stamp_ns(data):
+    """header.stamp (ns) of any message that starts with a std_msgs/Header."""
+    _check_encapsulation(data)
+    if len(data) < 12:
+        raise CdrError('message too short for a header stamp')
+    sec, nanosec = _STAMP.unpack_from(data, ENCAPSULATION_SIZE)
+    return sec * 1_000_000_000 + nanosec
+
+
+def decode_joint_state(data):
+    """sensor_msgs/JointState from CDR bytes."""
+    c = _Cursor(data)
+    stamp, frame_id = c.stamp_ns(), c.string()
+    return JointState(stamp, frame_id, c.strings(), c.f64_sequence(), c.f64_sequence(),
+                      c.f64_sequence())
+
+
+def decode_fluid_pressure(data):
+    """sensor_msgs/FluidPressure from CDR bytes."""
+    c = _Cursor(data)
+    stamp, frame_id = c.stamp_ns(), c.string()
+    c.align(8)
+    pressure, variance = _F64_PAIR.unpack_from(data, c._take(16))
+    return FluidPressure(stamp, frame_id, pressure, variance)
+
+
+def decode_clock(data):
+    """rosgraph_msgs/Clock from CDR bytes: the clock in ns."""
+    return _Cursor(data).stamp_ns()
+
+
+def _point_fields(c):
+    """One JointTrajectoryPoint at the cursor: (4 sequences, time_from_start ns)."""
+    fields = (c.f64_sequence(), c.f64_sequence(), c.f64_sequence(), c.f64_sequence())
+    return fields, c.stamp_ns()
+
+
+def decode_joint_trajectory(data):
+    """trajectory_msgs/JointTrajectory from CDR bytes.
+
+    Points after the first usually share one layout (same array lengths, 8-byte aligned
+    starts); they are then read with one strided numpy view instead of point by point.
+    """
+    c = _Cursor(data)
+    stamp, frame_id = c.stamp_ns(), c.string()
+    joint_names = c.strings()
+    count = c.u32()
+    n_joints = len(joint_names)
+    out = np.full((4, count, n_joints), np.nan)
+    times = np.zeros(count, dtype=np.int64)
+
+    def store(k, fields, tfs):
+        for f, values in enumerate(fields):
+            n = min(len(values), n_joints)
+            out[f, k, :n] = values[:n]
+        times[k] = tfs
+
+    done = 0
+    if count:
+        store(0, *_point_fields(c))
+        done = 1
+    if count > 2:
+        done = _uniform_points(c, data, count, n_joints, out, times, store)
+    for k in range(done, count):
+        store(k, *_point_fields(c))
+    return JointTrajectory(stamp, frame_id, joint_names, times + stamp, *out)
+
+
+def _uniform_points(c, data, count, n_joints, out, times, store):
+    """Read points 1..count-1 if they all have point 1's layout; returns the next index.
+
+    Point 1 is decoded normally to learn its layout; the following points then lie at a
+    constant stride when every array has the same length and the stride keeps the 8-byte
+    alignment, and are read as one numpy structured array. Every count is verified.
+    """
+    start = c.pos
+    fields, tfs = _point_fields(c)
+    store(1, fields, tfs)
+    stride = c.pos - start
+    lengths = tuple(len(f) for f in fields)
+    rest = count - 2
+    if ((start - ENCAPSULATION_SIZE) % 8 or max(lengths) > n_joints
+            or c.pos + rest * stride > c.end):
+        return 2
+    dtype = _point_dtype(lengths, stride)
+    if dtype is None:
+        return 2
+    block = np.frombuffer(data, dtype=dtype, count=rest, offset=c.pos)
+    for f, n in enumerate(lengths):
+        if not np.all(block[f'n{f}'] == n):
+            return 2
+        if n:
+            out[f, 2:, :n] = block[f'v{f}'].reshape(rest, n)
+    times[2:] = block['sec'].astype(np.int64) * 1_000_000_000 + block['nsec']
+    c.pos += rest * stride
+    return count
+
+
+_POINT_DTYPES = {}
+
+
+def _point_dtype(lengths, stride):
+    """Structured dtype of a JointTrajectoryPoint starting 8-byte aligned, or None when
+    ``stride`` is not its size (the layout is then not the one assumed)."""
+    key = (lengths, stride)
+    if key not in _POINT_DTYPES:
+        names, formats, offsets, rel = [], [], [], 0
+        for f, n in enumerate(lengths):
+            names.append(f'n{f}'), formats.append('<u4'), offsets.append(rel)
+            rel += 4
+            if n:
+                rel += (-rel) % 8
+                names.append(f'v{f}'), formats.append(('<f8', (n,))), offsets.append(rel)
+                rel += 8 * n
+        rel += (-rel) % 4
+        names += ['sec', 'nsec']
+        formats += ['<i4', '<u4']
+        offsets += [rel, rel + 4]
+        _POINT_DTYPES[key] = (np.dtype({'names': names, 'formats': formats,
+                                        'offsets': offsets, 'itemsize': stride})
+                              if rel + 8 == stride and stride % 8 == 0 else None)
+    return _POINT_DTYPES[key]
+
+
+def message_size(data, type_name):
+    """Bytes the message really occupies: encapsulation + data up to its last field.
+
+    What a subscription receives is exactly this long; ``rclpy.serialization.
+    serialize_message`` may append a few slack bytes after empty float64 sequences, which
+    strict readers (rosbags) reject. ``type_name``: one of the types decoded here.
+    """
+    c = _Cursor(data)
+    if type_name == 'rosgraph_msgs/msg/Clock':
+        c.stamp_ns()
+        return c.pos
+    c.stamp_ns()
+    c.string()
+    if type_name == 'sensor_msgs/msg/FluidPressure':
+        c.f64()
+        c.f64()
+    elif type_name == 'sensor_msgs/msg/JointState':
+        c.strings()
+        for _ in range(3):
+            c.f64_sequence()
+    elif type_name == 'trajectory_msgs/msg/JointTrajectory':
+        c.strings()
+        for _ in range(c.u32()):
+            _point_fields(c)
+    else:
+        raise CdrError(f'message_size does not know {type_name}')
+    return c.pos
+
+
+# ---------------------------------------------------------------------------------------
+# Vectorized decoding of many messages in one buffer.
+
+def _gather(buf, pos, dtype):
+    """Values of ``dtype`` at byte positions ``pos`` (int64 array) of uint8 ``buf``."""
+    size = np.dtype(dtype).itemsize
+    idx = pos[:, None] + np.arange(size, dtype=np.int64)
+    return buf[idx].view(dtype).reshape(-1)
+
+
+def _align(pos, origin, size):
+    return pos + ((-(pos - origin)) % size)
+
+
+@dataclass
+class JointStateArrays:
+    """One joint's fields of many JointState messages (NaN where a message has none)."""
+
+    stamp_ns: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass
+class FluidPressureArrays:
+    stamp_ns: np.ndarray
+    fluid_pressure: np.ndarray
+    variance: np.ndarray
+
+
+def _stamps_and_frame(buf, offsets, ends):
+    """(stamp_ns, position after frame_id, ok) of messages starting with a Header."""
+    origin = offsets + ENCAPSULATION_SIZE
+    ok = (ends - offsets) >= 16
+    safe = np.where(ok, offsets, 0)
+    ok &= (buf[safe] == 0) & (buf[safe + 1] == 1)
+    sec = _gather(buf, np.where(ok, origin, 0), '<i4').astype(np.int64)
+    nsec = _gather(buf, np.where(ok, origin + 4, 0), '<u4').astype(np.int64)
+    frame_len = _gather(buf, np.where(ok, origin + 8, 0), '<u4').astype(np.int64)
+    pos = origin + 12 + frame_len
+    ok &= pos <= ends
+    return sec * 1_000_000_000 + nsec, pos, ok, origin
+
+
+def joint_state_arrays(buf, offsets, lengths, joint=None):
+    """Decode many JointState messages lying in ``buf`` (uint8 array).
+
+    :param offsets: int64 array, start of each message (its encapsulation header) in buf.
+    :param lengths: int64 array, byte length of each message.
+    :param joint: the joint to extract in multi-joint messages (single-joint ones are read
+        whatever their name).
+    :returns: :class:`JointStateArrays`; raises CdrError naming the first bad message.
+    """
+    offsets = np.asarray(offsets, dtype=np.int64)
+    ends = offsets + np.asarray(lengths, dtype=np.int64)
+    n = len(offsets)
+    stamp, pos, ok, origin = _stamps_and_frame(buf, offsets, ends)
+    pos = _align(pos, origin, 4)
+    ok &= pos + 4 <= ends
+    names = _gather(buf, np.where(ok, pos, 0), '<u4')
+    single = ok & (names == 1)
+    pos = pos + 4
+    single &= pos + 4 <= ends
+    name_len = _gather(buf, np.where(single, pos, 0), '<u4').astype(np.int64)
+    pos = _align(pos + 4 + name_len, origin, 4)
+    single &= pos <= ends
+    values = []
+    for _ in range(3):
+        in_range = single & (pos + 4 <= ends)
+        cnt = _gather(buf, np.where(in_range, pos, 0), '<u4')
+        single &= in_range & (cnt <= 1)
+        pos = pos + 4
+        has = single & (cnt == 1)
+        data_at = _align(pos, origin, 8)
+        has_ok = has & (data_at + 8 <= ends)
+        single &= has_ok | ~has
+        value = _gather(buf, np.where(has_ok, data_at, 0), '<f8')
+        values.append(np.where(has_ok, value, np.nan))
+        pos = np.where(has, data_at + 8, pos)
+    result = JointStateArrays(stamp, *values)
+    for i in np.flatnonzero(~single):
+        start, end = int(offsets[i]), int(ends[i])
+        try:
+            msg = decode_joint_state(memoryview(buf)[start:end])
+        except CdrError as exc:
+            raise CdrError(f'JointState message {i} of {n}: {exc}') from None
+        result.stamp_ns[i] = msg.stamp_ns
+        name = joint if joint in msg.name else (msg.name[0] if msg.name else None)
+        result.position[i] = msg.value('position', name)
+        result.velocity[i] = msg.value('velocity', name)
+        result.effort[i] = msg.value('effort', name)
+    return result
+
+
+def fluid_pressure_arrays(buf, offsets, lengths):
+    """Decode many FluidPressure messages lying in ``buf`` (see :func:`joint_state_arrays`)."""
+    offsets = np.asarray(offsets, dtype=np.int64)
+    ends = offsets + np.asarray(lengths, dtype=np.int64)
+    stamp, pos, ok, origin = _stamps_and_frame(buf, offsets, ends)
+    pos = _align(pos, origin, 8)
+    ok &= pos + 16 <= ends
+    if not np.all(ok):
+        i = int(np.flatnonzero(~ok)[0])
+        start, end = int(offsets[i]), int(ends[i])
+        try:
+            decode_fluid_pressure(memoryview(buf)[start:end])
+        except CdrError as exc:
+            raise CdrError(f'FluidPressure message {i} of {len(offsets)}: {exc}') from None
+    safe = np.where(ok, pos, 0)
+    return FluidPressureArrays(stamp, _gather(buf, safe, '<f8'), _gather(buf, safe + 8, '<f8'))

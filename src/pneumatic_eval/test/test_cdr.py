@@ -1,0 +1,182 @@
+"""cdr.py against rclpy's own serializer, one message at a time and vectorized."""
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from pneumatic_eval import cdr
+
+
+def joint_state(ns, names=('piston',), position=(0.25,), velocity=(0.5,), effort=(12.5,),
+                frame_id=''):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position, msg.velocity, msg.effort = list(position), list(velocity), list(effort)
+    return msg
+
+
+def fluid_pressure(ns, pascal, frame_id='chamber_1'):
+    msg = FluidPressure()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.frame_id = frame_id
+    msg.fluid_pressure, msg.variance = pascal, 4.0
+    return msg
+
+
+def trajectory(ns, points, joints=('piston',), frame_id=''):
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.header.frame_id = frame_id
+    msg.joint_names = list(joints)
+    for k, (t_ns, y, dy, ddy, dddy) in enumerate(points):
+        p = JointTrajectoryPoint()
+        p.positions, p.velocities, p.accelerations, p.effort = y, dy, ddy, dddy
+        p.time_from_start = Duration(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+        msg.points.append(p)
+    return msg
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'base_link', 'xyz'])
+@pytest.mark.parametrize('arrays', [
+    ((0.25,), (0.5,), (12.5,)),
+    ((0.25,), (), (12.5,)),          # velocity left empty: controllers estimate it
+    ((), (), (-3.0,)),               # a valve command carries only effort
+])
+def test_joint_state_round_trip(frame_id, arrays):
+    msg = joint_state(1_700_000_000_123_456_789, position=arrays[0], velocity=arrays[1],
+                      effort=arrays[2], frame_id=frame_id)
+    decoded = cdr.decode_joint_state(serialize_message(msg))
+    assert decoded.stamp_ns == 1_700_000_000_123_456_789
+    assert decoded.frame_id == frame_id
+    assert decoded.name == ['piston']
+    assert decoded.position == arrays[0]
+    assert decoded.velocity == arrays[1]
+    assert decoded.effort == arrays[2]
+    assert cdr.header_stamp_ns(serialize_message(msg)) == 1_700_000_000_123_456_789
+
+
+def test_multi_joint_state_round_trip():
+    msg = joint_state(5, names=('a', 'piston'), position=(1.0, 2.0), velocity=(3.0, 4.0),
+                      effort=(5.0, 6.0))
+    decoded = cdr.decode_joint_state(serialize_message(msg))
+    assert decoded.name == ['a', 'piston']
+    assert decoded.value('position', 'piston') == 2.0
+    assert decoded.value('effort', 'a') == 5.0
+
+
+def test_fluid_pressure_round_trip():
+    data = serialize_message(fluid_pressure(42_000_000_001, 3.5e5, frame_id='ch'))
+    decoded = cdr.decode_fluid_pressure(data)
+    assert (decoded.stamp_ns, decoded.frame_id) == (42_000_000_001, 'ch')
+    assert (decoded.fluid_pressure, decoded.variance) == (3.5e5, 4.0)
+
+
+def test_clock_round_trip():
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 12, 345
+    assert cdr.decode_clock(serialize_message(msg)) == 12_000_000_345
+
+
+@pytest.mark.parametrize('n_points', [0, 1, 2, 3, 200])
+@pytest.mark.parametrize('frame_id', ['', 'abcd'])
+def test_joint_trajectory_round_trip(n_points, frame_id):
+    points = [(k * 1_000_000, [0.25 + k], [0.1 * k], [-k * 1.0], [k * 7.0])
+              for k in range(n_points)]
+    stamp = 3_000_000_007
+    decoded = cdr.decode_joint_trajectory(serialize_message(
+        trajectory(stamp, points, frame_id=frame_id)))
+    assert decoded.joint_names == ['piston']
+    t, y, dy, ddy, dddy = decoded.joint('piston')
+    assert list(t) == [stamp + p[0] for p in points]
+    assert list(y) == [p[1][0] for p in points]
+    assert list(dy) == [p[2][0] for p in points]
+    assert list(ddy) == [p[3][0] for p in points]
+    assert list(dddy) == [p[4][0] for p in points]
+
+
+def test_joint_trajectory_with_missing_fields_and_two_joints():
+    points = [(k * 1_000_000, [1.0 + k, 2.0], [], [3.0, 4.0], []) for k in range(5)]
+    decoded = cdr.decode_joint_trajectory(serialize_message(
+        trajectory(0, points, joints=('other', 'piston'))))
+    t, y, dy, ddy, dddy = decoded.joint('piston')
+    assert list(y) == [2.0] * 5
+    assert np.all(np.isnan(dy)) and np.all(np.isnan(dddy))
+    assert list(decoded.positions[:, 0]) == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert list(ddy) == [4.0] * 5
+
+
+def test_errors_are_cdr_errors():
+    data = serialize_message(joint_state(1))
+    with pytest.raises(cdr.CdrError, match='ends at byte'):
+        cdr.decode_joint_state(data[:30])
+    with pytest.raises(cdr.CdrError, match='encapsulation'):
+        cdr.decode_joint_state(b'\x00\x00\x00\x00' + data[4:])
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_fluid_pressure(b'\x00\x01')
+
+
+def _pack(messages):
+    """Messages laid end to end with junk between them, as in an MCAP chunk."""
+    blob, offsets, lengths = bytearray(), [], []
+    for k, data in enumerate(messages):
+        blob += bytes(range(k % 7 + 1))          # junk of varying length
+        offsets.append(len(blob))
+        lengths.append(len(data))
+        blob += data
+    return np.frombuffer(bytes(blob), dtype=np.uint8), np.array(offsets), np.array(lengths)
+
+
+def test_joint_state_arrays_match_single_decoder():
+    rng = np.random.default_rng(1)
+    msgs = []
+    for k in range(300):
+        kind = k % 5
+        if kind == 0:
+            msgs.append(joint_state(k, position=(rng.normal(),), velocity=(), effort=(1.0,)))
+        elif kind == 1:
+            msgs.append(joint_state(k, names=('a', 'piston'), position=(9.0, rng.normal()),
+                                    velocity=(1.0, 2.0), effort=(3.0, 4.0)))
+        elif kind == 2:
+            msgs.append(joint_state(k, names=('valve',), position=(), velocity=(),
+                                    effort=(rng.normal(),), frame_id='v' * (k % 4)))
+        else:
+            msgs.append(joint_state(k * 10**9 + 17, position=(rng.normal(),),
+                                    velocity=(float('nan'),), effort=(rng.normal(),),
+                                    frame_id='f' * (k % 3)))
+    data = [serialize_message(m) for m in msgs]
+    buf, offsets, lengths = _pack(data)
+    arrays = cdr.joint_state_arrays(buf, offsets, lengths, joint='piston')
+    for i, d in enumerate(data):
+        single = cdr.decode_joint_state(d)
+        name = 'piston' if 'piston' in single.name else single.name[0]
+        assert arrays.stamp_ns[i] == single.stamp_ns
+        for field in ('position', 'velocity', 'effort'):
+            expected = single.value(field, name)
+            got = getattr(arrays, field)[i]
+            assert (math.isnan(expected) and math.isnan(got)) or got == expected, (i, field)
+
+
+def test_fluid_pressure_arrays_match_single_decoder():
+    data = [serialize_message(fluid_pressure(k * 1_000_000, 1e5 + k, frame_id='c' * (k % 5)))
+            for k in range(100)]
+    buf, offsets, lengths = _pack(data)
+    arrays = cdr.fluid_pressure_arrays(buf, offsets, lengths)
+    assert list(arrays.stamp_ns) == [k * 1_000_000 for k in range(100)]
+    assert list(arrays.fluid_pressure) == [1e5 + k for k in range(100)]
+    assert np.all(arrays.variance == 4.0)
+
+
+def test_vectorized_decoders_reject_truncated_messages():
+    data = [serialize_message(fluid_pressure(1, 2.0)), serialize_message(joint_state(1))]
+    buf, offsets, lengths = _pack(data)
+    with pytest.raises(cdr.CdrError, match='FluidPressure message 0'):
+        cdr.fluid_pressure_arrays(buf, offsets[:1], lengths[:1] - 12)
+    with pytest.raises(cdr.CdrError, match='JointState message 0'):
+        cdr.joint_state_arrays(buf, offsets[1:], lengths[1:] - 20)

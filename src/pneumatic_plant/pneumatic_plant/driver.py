@@ -1,0 +1,543 @@
+"""The hardware driver's logic, ROS-free: sensor frames in, samples and valve frames out.
+
+:class:`DriverCore` sits between the rig's I/O board (frames of
+:mod:`pneumatic_plant.device_protocol`, handed over as bytes) and the topic contract (the
+node publishes the :class:`Sample` objects it returns and hands it every valve command).
+docs/hardware.md describes the behaviour; in short:
+
+* A sensor frame becomes a sample only if it passes every check: CRC, magic, version,
+  type and length (:func:`device_protocol.unpack_sensor`); a sequence number newer than the
+  last accepted one (repeats and older frames are dropped); no SENSOR_FAULT bit; calibrated
+  values inside the sensors' physical range. Each rejected frame is counted by reason.
+* Velocity: the device's if the frame has HAS_VELOCITY, else :class:`FilteredDifference`
+  of the position over the device's own clock.
+* Each sample is stamped by the caller (the ROS clock at receipt); the core remembers
+  stamp -> sensor sequence so that every command frame echoes the sequence of the sample the
+  command answers. Commands answering an unknown stamp, or a sample received more than
+  ``command_timeout`` ago, are dropped and counted.
+* Commands: NaN/inf dropped, out-of-range clamped (:class:`CommandGuard`, counted); a
+  command that drives further into an end stop beyond a soft limit is cut to 0 V (positive
+  voltage moves towards y = L, negative towards y = 0).
+* Every valid sensor frame is answered when the controller is not answering it: with 0 V
+  once no command was forwarded for ``command_timeout`` (keep-alive, so the device watchdog
+  only trips when the driver itself is gone), with 0 V and ENABLE clear while latched.
+* Latches: an e-stop, and the stale fault (no valid frame for ``stale_timeout``), hold the
+  valve at 0 V with ENABLE clear until :meth:`DriverCore.reset_estop`.
+
+All times are integer nanoseconds of a monotonic clock passed in by the caller, so the
+core runs deterministically under test.
+"""
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+from . import device_protocol as protocol
+from .command_guard import CommandGuard
+from .device_calibration import SensorCalibration
+from .loop_stats import PeriodStats
+from .model import AxisParameters, pneumatic_force
+from .params import ConfigError, require
+
+#: How many recent samples (stamp -> sequence) and sent commands are remembered.
+MEMORY = 1000
+
+#: Counter name of each frame type the driver sends.
+SENT_KINDS = ('command', 'keepalive', 'limit', 'safe')
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """The driver's parameters (config/nodes.yaml ``driver_node``, config/axis.yaml)."""
+
+    axis: AxisParameters
+    calibration: SensorCalibration
+    local_address: str
+    local_port: int
+    device_address: str
+    device_port: int
+    position_range_margin: float   # m beyond [0, stroke] a position is still physical
+    pressure_range_min: float      # Pa absolute
+    pressure_range_max: float      # Pa absolute
+    velocity_range_max: float      # m/s
+    soft_limit_margin: float       # m from each end stop
+    valve_voltage_limit: float     # V, 0 = valve.voltage_max
+    velocity_filter_cutoff: float  # Hz
+    command_timeout: float         # s
+    stale_timeout: float           # s
+    safe_frame_period: float       # s
+    diagnostics_period: float      # s
+
+    @classmethod
+    def from_parameters(cls, values):
+        axis = AxisParameters.from_parameters(values)
+        settings = cls(
+            axis=axis,
+            calibration=SensorCalibration.from_parameters(values, axis),
+            local_address=require(values, 'local_address', str),
+            local_port=require(values, 'local_port', int),
+            device_address=require(values, 'device_address', str),
+            device_port=require(values, 'device_port', int),
+            **{name: require(values, name) for name in (
+                'position_range_margin', 'pressure_range_min', 'pressure_range_max',
+                'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
+                'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
+                'safe_frame_period', 'diagnostics_period')})
+        settings.validate()
+        return settings
+
+    def validate(self):
+        def bad(name, why):
+            raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: {why}')
+
+        for name in ('position_range_margin', 'pressure_range_min', 'pressure_range_max',
+                     'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
+                     'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
+                     'safe_frame_period', 'diagnostics_period'):
+            if not math.isfinite(getattr(self, name)):
+                bad(name, 'must be finite')
+        for name in ('velocity_range_max', 'velocity_filter_cutoff', 'command_timeout',
+                     'stale_timeout', 'safe_frame_period', 'diagnostics_period'):
+            if getattr(self, name) <= 0.0:
+                bad(name, 'must be > 0')
+        axis = self.axis
+        if self.position_range_margin < 0.0:
+            bad('position_range_margin', 'must be >= 0 m')
+        if self.pressure_range_min < 0.0:
+            bad('pressure_range_min', 'must be >= 0 Pa (pressures are absolute)')
+        if self.pressure_range_min > axis.atmospheric_pressure:
+            bad('pressure_range_min', f'must be <= model.atmospheric_pressure '
+                                      f'({axis.atmospheric_pressure:g} Pa), or normal '
+                                      'readings are rejected')
+        if self.pressure_range_max < axis.supply_pressure:
+            bad('pressure_range_max', f'must be >= model.supply_pressure '
+                                      f'({axis.supply_pressure:g} Pa), or normal readings '
+                                      'are rejected')
+        if not 0.0 <= self.soft_limit_margin < axis.stroke / 2.0:
+            bad('soft_limit_margin', f'must lie in [0, model.stroke / 2) = '
+                                     f'[0, {axis.stroke / 2.0:g}) m')
+        if not 0.0 <= self.valve_voltage_limit <= axis.voltage_max:
+            bad('valve_voltage_limit', f'must lie in [0, valve.voltage_max] = '
+                                       f'[0, {axis.voltage_max:g}] V (0 = valve.voltage_max)')
+        if self.voltage_limit > protocol.MILLIVOLT_FIELD_LIMIT:
+            bad('valve_voltage_limit', f'the protocol carries at most '
+                                       f'{protocol.MILLIVOLT_FIELD_LIMIT} V; set a limit')
+        if self.stale_timeout < self.command_timeout:
+            bad('stale_timeout', f'must be >= command_timeout ({self.command_timeout!r} s)')
+
+    @property
+    def voltage_limit(self):
+        """Largest |voltage| forwarded to the valve, V."""
+        return self.valve_voltage_limit or self.axis.voltage_max
+
+    @property
+    def soft_limits(self):
+        """(lower, upper) positions in m beyond which commands into the stop are cut."""
+        return self.soft_limit_margin, self.axis.stroke - self.soft_limit_margin
+
+    @property
+    def position_range(self):
+        return -self.position_range_margin, self.axis.stroke + self.position_range_margin
+
+
+class FilteredDifference:
+    """Velocity (m/s) from positions: a first-order low-pass of the backward difference.
+
+        v_k = a v_{k-1} + (1 - a) (y_k - y_{k-1}) / (t_k - t_{k-1}),  a = exp(-2 pi f_c dt)
+
+    with ``f_c`` the cutoff in Hz and t the device's sample time (so network jitter does
+    not enter the estimate). The first sample after a reset gives 0. This is the filter of
+    pneumatic_controllers.velocity.VelocityEstimator (the same zero-order-hold
+    discretisation); it is repeated here because pneumatic_plant cannot depend on
+    pneumatic_controllers, which depends on it.
+    """
+
+    def __init__(self, cutoff_hz):
+        self.cutoff_hz = cutoff_hz
+        self.reset()
+
+    def reset(self):
+        self.velocity = 0.0
+        self._last = None
+
+    def update(self, position, time_s):
+        if self._last is not None:
+            dt = time_s - self._last[1]
+            if dt > 0.0:
+                a = math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
+                self.velocity = a * self.velocity + (1.0 - a) * (position - self._last[0]) / dt
+        self._last = (position, time_s)
+        return self.velocity
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One published sample (SI units) and where it came from."""
+
+    stamp_ns: int
+    sequence: int
+    device_time_us: int
+    position: float         # m
+    velocity: float         # m/s
+    velocity_measured: bool
+    pressure_1: float       # Pa absolute
+    pressure_2: float       # Pa absolute
+    force: float            # N, net pneumatic force (eq. 3)
+
+
+@dataclass
+class DriverCounters:
+    """Every frame and command the driver received or sent, by what happened to it."""
+
+    frames_received: int = 0
+    frames_published: int = 0
+    frames_rejected: dict = field(default_factory=lambda: dict.fromkeys(
+        protocol.ERROR_KINDS, 0))
+    frames_repeated: int = 0       # same sequence as the last accepted frame
+    frames_old: int = 0            # older sequence (reordered, replayed)
+    frames_lost: int = 0           # gaps in the sequence
+    frames_sensor_fault: int = 0   # the device flagged SENSOR_FAULT
+    frames_out_of_range: int = 0   # a calibrated value outside the sensors' range
+    commands_received: int = 0
+    commands_unmatched: int = 0    # stamp of no recent sample
+    commands_late: int = 0         # answering a sample older than command_timeout
+    commands_blocked: int = 0      # arrived while e-stopped or faulted
+    soft_limit_cuts: int = 0
+    stale_events: int = 0
+    estops: int = 0
+    device_watchdog_trips: int = 0
+    frames_sent: dict = field(default_factory=lambda: dict.fromkeys(SENT_KINDS, 0))
+
+
+class DriverCore:
+    """The driver's state machine; see the module docstring.
+
+    :param settings: :class:`DriverSettings`.
+    :param send: ``send(bytes)``, the transport towards the device.
+    """
+
+    def __init__(self, settings, send):
+        self.settings = settings
+        self._send = send
+        self.counters = DriverCounters()
+        self.guard = CommandGuard(settings.voltage_limit, settings.command_timeout)
+        self.velocity = FilteredDifference(settings.velocity_filter_cutoff)
+        self.stream = 'waiting'        # waiting (no frame yet) | running | stale
+        self.estopped = False
+        self.fault = None              # latched fault (text) or None
+        self.last_sample = None
+        self.output_voltage = 0.0      # what the last frame sent told the valve, V
+        self.output_enabled = False
+        self.device_status = 0
+        self.device_voltage = 0.0      # what the device reports applying, V
+        self.echo_latency = PeriodStats(2000)    # s, command sent -> device reports it
+        self.frame_intervals = PeriodStats(2000) # s between published samples (receipt)
+        self._events = []
+        self._last_sequence = None
+        self._last_valid_ns = None
+        self._last_stamp_ns = None
+        self._samples = OrderedDict()  # stamp_ns -> (sensor sequence, received ns)
+        self._sent = OrderedDict()     # command sequence -> sent ns
+        self._command_sequence = 0
+        self._last_sent_ns = None
+        self._last_forwarded_ns = None
+        self._last_echo = None
+
+    def apply_settings(self, settings):
+        """Take runtime-changed settings (addresses excepted: the node keeps those)."""
+        self.settings = settings
+        self.guard.voltage_max = settings.voltage_limit
+        self.guard.timeout = settings.command_timeout
+        self.velocity.cutoff_hz = settings.velocity_filter_cutoff
+
+    def take_events(self):
+        """[(level, text)] of what happened since the last call ('info'|'warn'|'error')."""
+        events, self._events = self._events, []
+        return events
+
+    # -- sensor frames -----------------------------------------------------------------
+    def on_datagram(self, data, now_ns, stamp_ns):
+        """Handle one datagram from the device, received at ``now_ns`` (monotonic).
+
+        Returns the :class:`Sample` to publish, stamped ``stamp_ns`` (moved 1 ns past the
+        previous stamp if it is not later), or None when the frame was rejected.
+        """
+        c = self.counters
+        c.frames_received += 1
+        try:
+            frame = protocol.unpack_sensor(data)
+        except protocol.ProtocolError as exc:
+            c.frames_rejected[exc.kind] += 1
+            return None
+        if self._last_sequence is not None:
+            delta = protocol.sequence_delta(frame.sequence, self._last_sequence)
+            if delta == 0:
+                c.frames_repeated += 1
+                return None
+            if delta < 0:
+                c.frames_old += 1
+                return None
+            c.frames_lost += delta - 1
+        self._last_sequence = frame.sequence
+        self._track_device(frame, now_ns)
+        if frame.status & protocol.SensorStatus.SENSOR_FAULT:
+            c.frames_sensor_fault += 1
+            return None
+        sample = self._calibrate(frame, stamp_ns)
+        if sample is None:
+            c.frames_out_of_range += 1
+            return None
+        self._accept(sample, now_ns)
+        self._answer(frame.sequence, now_ns)
+        return sample
+
+    def _calibrate(self, frame, stamp_ns):
+        s, cal = self.settings, self.settings.calibration
+        position = cal.position.to_physical(frame.position_raw)
+        p1 = cal.pressure_1.to_physical(frame.pressure_1_raw)
+        p2 = cal.pressure_2.to_physical(frame.pressure_2_raw)
+        measured = bool(frame.status & protocol.SensorStatus.HAS_VELOCITY)
+        low, high = s.position_range
+        if not (low <= position <= high and
+                s.pressure_range_min <= p1 <= s.pressure_range_max and
+                s.pressure_range_min <= p2 <= s.pressure_range_max):
+            return None
+        if measured:
+            velocity = cal.velocity_to_physical(frame.velocity_raw)
+            if not abs(velocity) <= s.velocity_range_max:
+                return None
+        estimate = self.velocity.update(position, frame.device_time_us * 1e-6)
+        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+            stamp_ns = self._last_stamp_ns + 1
+        return Sample(stamp_ns=stamp_ns, sequence=frame.sequence,
+                      device_time_us=frame.device_time_us, position=position,
+                      velocity=velocity if measured else estimate,
+                      velocity_measured=measured, pressure_1=p1, pressure_2=p2,
+                      force=pneumatic_force(s.axis, p1, p2))
+
+    def _accept(self, sample, now_ns):
+        if self._last_valid_ns is not None and self.stream == 'running':
+            self.frame_intervals.add((now_ns - self._last_valid_ns) * 1e-9)
+        self._last_valid_ns = now_ns
+        self._last_stamp_ns = sample.stamp_ns
+        self._samples[sample.stamp_ns] = (sample.sequence, now_ns)
+        if len(self._samples) > MEMORY:
+            self._samples.popitem(last=False)
+        self.last_sample = sample
+        self.counters.frames_published += 1
+        if self.stream == 'stale':
+            self._event('warn', 'sensor frames resumed; the valve stays at 0 V with the '
+                                'output disabled until reset_estop')
+        elif self.stream == 'waiting':
+            self._event('info', 'first valid sensor frame from the device')
+        self.stream = 'running'
+
+    def _track_device(self, frame, now_ns):
+        status = protocol.SensorStatus
+        tripped = bool(frame.status & status.WATCHDOG_TRIPPED)
+        if tripped and not self.device_status & status.WATCHDOG_TRIPPED and \
+                self._command_sequence:
+            self.counters.device_watchdog_trips += 1
+            self._event('error', 'the device reports its watchdog tripped (no valid command '
+                                 'in time): valve at 0 V')
+        self.device_status = frame.status
+        self.device_voltage = protocol.millivolts_to_volts(frame.applied_voltage_mv)
+        echoed = frame.last_command_sequence
+        if echoed != self._last_echo:
+            self._last_echo = echoed
+            sent_ns = self._sent.get(echoed)
+            if sent_ns is not None:
+                self.echo_latency.add((now_ns - sent_ns) * 1e-9)
+
+    def _answer(self, sensor_sequence, now_ns):
+        """Send what this sample needs from the driver itself (nothing while the
+        controller answers and no limit is hit)."""
+        if self.estopped or self.fault:
+            self._send_frame(0.0, False, sensor_sequence, now_ns, 'safe')
+            return
+        _, newly_timed_out = self.guard.voltage(now_ns * 1e-9)
+        if newly_timed_out:
+            self._event('warn', f'no valve command for {self.settings.command_timeout:g} s: '
+                                'valve at 0 V')
+        if self._last_forwarded_ns is None or \
+                now_ns - self._last_forwarded_ns > self.settings.command_timeout * 1e9:
+            self._send_frame(0.0, True, sensor_sequence, now_ns, 'keepalive')
+        elif self.drives_into_stop(self.output_voltage):
+            self.counters.soft_limit_cuts += 1
+            self._send_frame(0.0, True, sensor_sequence, now_ns, 'limit')
+
+    def drives_into_stop(self, voltage):
+        """True if ``voltage`` pushes further into an end stop beyond a soft limit."""
+        if self.last_sample is None:
+            return False
+        lower, upper = self.settings.soft_limits
+        y = self.last_sample.position
+        return (voltage > 0.0 and y >= upper) or (voltage < 0.0 and y <= lower)
+
+    # -- commands --------------------------------------------------------------------
+    def on_command(self, voltage, stamp_ns, now_ns):
+        """A valve command (V) answering the sample stamped ``stamp_ns``, received at
+        ``now_ns``. Returns the voltage sent to the device, or None if dropped."""
+        c = self.counters
+        c.commands_received += 1
+        entry = self._samples.get(stamp_ns)
+        if entry is None:
+            c.commands_unmatched += 1
+            return None
+        sensor_sequence, received_ns = entry
+        if now_ns - received_ns > self.settings.command_timeout * 1e9:
+            c.commands_late += 1
+            return None
+        voltage = self.guard.offer(voltage, now_ns * 1e-9)
+        if voltage is None:
+            return None
+        if self.estopped or self.fault:
+            c.commands_blocked += 1
+            return None
+        if self.drives_into_stop(voltage):
+            c.soft_limit_cuts += 1
+            voltage = 0.0
+        self._send_frame(voltage, True, sensor_sequence, now_ns, 'command')
+        self._last_forwarded_ns = now_ns
+        return voltage
+
+    def _send_frame(self, voltage, enable, sensor_sequence, now_ns, kind):
+        self._command_sequence = (self._command_sequence + 1) & 0xFFFFFFFF or 1
+        flags = protocol.CommandFlags.ENABLE if enable else protocol.CommandFlags(0)
+        frame = protocol.CommandFrame(self._command_sequence, sensor_sequence,
+                                      protocol.volts_to_millivolts(voltage), flags)
+        self._send(protocol.pack_command(frame))
+        self.counters.frames_sent[kind] += 1
+        self.output_voltage = voltage if enable else 0.0
+        self.output_enabled = enable
+        self._last_sent_ns = now_ns
+        self._sent[self._command_sequence] = now_ns
+        if len(self._sent) > MEMORY:
+            self._sent.popitem(last=False)
+
+    # -- time ------------------------------------------------------------------------
+    def poll(self, now_ns):
+        """Check the sensor stream at ``now_ns``; call at least every few ms."""
+        s = self.settings
+        if self.stream == 'running' and now_ns - self._last_valid_ns > s.stale_timeout * 1e9:
+            self.stream = 'stale'
+            self.counters.stale_events += 1
+            self.fault = self.fault or 'sensor frames stale'
+            self._last_sequence = None   # a restarted device starts its sequence again
+            self.velocity.reset()
+            self._event('error', f'no valid sensor frame for {s.stale_timeout:g} s: state '
+                                 'stream stopped, valve at 0 V, output disabled')
+            self._send_safe(now_ns)
+        elif self.stream == 'stale' and now_ns - self._last_sent_ns >= s.safe_frame_period * 1e9:
+            self._send_safe(now_ns)
+
+    def _send_safe(self, now_ns):
+        sequence = self.last_sample.sequence if self.last_sample else 0
+        self._send_frame(0.0, False, sequence, now_ns, 'safe')
+
+    def release(self, now_ns):
+        """Leave the device safe (0 V, output disabled), for example at shutdown."""
+        self._send_safe(now_ns)
+
+    def fresh(self, now_ns):
+        """True if a valid sensor frame arrived within ``stale_timeout``."""
+        return self._last_valid_ns is not None and \
+            now_ns - self._last_valid_ns <= self.settings.stale_timeout * 1e9
+
+    # -- e-stop ----------------------------------------------------------------------
+    def estop(self, now_ns):
+        """Latch the e-stop: 0 V, output disabled, now and for every later sample."""
+        self.estopped = True
+        self.counters.estops += 1
+        self._send_safe(now_ns)
+        message = 'e-stop latched: valve at 0 V, output disabled until reset_estop'
+        self._event('warn', message)
+        return True, message
+
+    def reset_estop(self, now_ns):
+        """Clear the e-stop and a latched fault, if the sensor stream is fresh.
+
+        Returns (success, message)."""
+        if not self.estopped and not self.fault:
+            return True, 'nothing latched'
+        if not self.fresh(now_ns):
+            return False, ('refused: no valid sensor frame for more than '
+                           f'{self.settings.stale_timeout:g} s; restore the device link first')
+        cleared = ', '.join(filter(None, ('e-stop' if self.estopped else '', self.fault)))
+        self.estopped, self.fault = False, None
+        self.guard.reset()
+        self._last_forwarded_ns = None
+        message = f'reset ({cleared}): commands are forwarded again'
+        self._event('info', message)
+        return True, message
+
+    def _event(self, level, text):
+        self._events.append((level, text))
+
+    # -- diagnostics -----------------------------------------------------------------
+    def diagnostics(self, now_ns):
+        """(level, message, {key: value}) with level 'ok' | 'warn' | 'error'."""
+        c, g = self.counters, self.guard.counters
+        status = protocol.SensorStatus
+        rejected = sum(c.frames_rejected.values()) + c.frames_repeated + c.frames_old + \
+            c.frames_sensor_fault + c.frames_out_of_range
+        problems, level = [], 'ok'
+        if self.fault:
+            problems.append(f'fault latched: {self.fault}')
+            level = 'error'
+        if self.stream == 'stale':
+            problems.append('no valid sensor frames')
+            level = 'error'
+        if self.estopped:
+            problems.append('e-stop latched')
+        if self.stream == 'waiting':
+            problems.append('waiting for the device')
+        if self.device_status & status.WATCHDOG_TRIPPED and self.stream == 'running':
+            problems.append('device watchdog tripped')
+        if rejected:
+            problems.append(f'{rejected} sensor frames rejected')
+        if g.nonfinite or c.commands_unmatched or c.commands_late:
+            problems.append('commands dropped')
+        if problems and level == 'ok':
+            level = 'warn'
+        echo, intervals = self.echo_latency.summary(), self.frame_intervals.summary()
+        last = self.last_sample
+        values = {
+            'stream': self.stream,
+            'estop': self.estopped,
+            'fault': self.fault or '',
+            'last_frame_age_s': ((now_ns - self._last_valid_ns) * 1e-9
+                                 if self._last_valid_ns is not None else float('nan')),
+            'frames_received': c.frames_received,
+            'frames_published': c.frames_published,
+            **{f'frames_bad_{kind}': n for kind, n in c.frames_rejected.items()},
+            'frames_repeated': c.frames_repeated,
+            'frames_old': c.frames_old,
+            'frames_lost': c.frames_lost,
+            'frames_sensor_fault': c.frames_sensor_fault,
+            'frames_out_of_range': c.frames_out_of_range,
+            'commands_received': c.commands_received,
+            'commands_unmatched': c.commands_unmatched,
+            'commands_late': c.commands_late,
+            'commands_nonfinite': g.nonfinite,
+            'commands_clamped': g.clamped,
+            'commands_blocked': c.commands_blocked,
+            'command_timeouts': g.timeouts,
+            'soft_limit_cuts': c.soft_limit_cuts,
+            'stale_events': c.stale_events,
+            'estops': c.estops,
+            **{f'sent_{kind}': n for kind, n in c.frames_sent.items()},
+            'output_voltage': self.output_voltage,
+            'output_enabled': self.output_enabled,
+            'device_voltage': self.device_voltage,
+            'device_enabled': bool(self.device_status & status.ENABLED),
+            'device_watchdog_tripped': bool(self.device_status & status.WATCHDOG_TRIPPED),
+            'device_watchdog_trips': c.device_watchdog_trips,
+            'device_time_s': last.device_time_us * 1e-6 if last else float('nan'),
+            'velocity_source': ('device' if last and last.velocity_measured else 'estimated'),
+            'command_echo_p50_s': echo['p50'],
+            'command_echo_p99_s': echo['p99'],
+            'frame_interval_p50_s': intervals['p50'],
+            'frame_interval_p99_s': intervals['p99'],
+            'frame_interval_max_s': intervals['max'],
+        }
+        return level, '; '.join(problems) or 'ok', values

@@ -1,0 +1,181 @@
+"""driver_node: the rig on the topic contract, in place of plant_node (docs/hardware.md).
+
+Wires a :class:`pneumatic_plant.driver.DriverCore` to ROS: a receiver thread takes each
+sensor frame from the UDP link (:class:`pneumatic_plant.transport.UdpTransport`), stamps it
+with the ROS clock at receipt and publishes the accepted sample (``state`` + both chamber
+pressures, one stamp); each ``valve/command`` goes to the device as a command frame that
+echoes the sensor sequence of the sample it answers. Services ``estop`` and
+``reset_estop`` (std_srvs/Trigger) latch and clear the safe state; ``/diagnostics`` carries
+the counters and the link's status. The device's own clock (``device_time_s``) is kept for
+diagnostics only; the core's timeouts run on the monotonic clock.
+"""
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, JointState
+from std_srvs.srv import Trigger
+
+from . import diagnostics, interfaces
+from .driver import DriverCore, DriverSettings
+from .node_support import ParameterBinding, run
+from .transport import UdpTransport
+
+ESTOP_SERVICE = 'estop'
+RESET_ESTOP_SERVICE = 'reset_estop'
+
+#: Parameters fixed while the node runs (the socket is bound once).
+NETWORK_PARAMETERS = ('local_address', 'local_port', 'device_address', 'device_port')
+
+_LEVELS = {'ok': diagnostics.OK, 'warn': diagnostics.WARN, 'error': diagnostics.ERROR}
+
+
+class DriverNode(Node):
+    """The hardware driver; see the module docstring."""
+
+    node_name = 'driver_node'
+
+    def __init__(self):
+        super().__init__(self.node_name)
+        self.exit_code = 0
+        self._binding = ParameterBinding(self, DriverSettings.from_parameters,
+                                         on_change=self._on_settings,
+                                         read_only=NETWORK_PARAMETERS)
+        settings = self._binding.value
+        self.transport = UdpTransport((settings.local_address, settings.local_port),
+                                      (settings.device_address, settings.device_port))
+        self._lock = threading.Lock()
+        self.core = DriverCore(settings, self.transport.send)
+
+        qos = interfaces.sample_publisher_qos()
+        self.state_pub = self.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+        self.pressure_pubs = [self.create_publisher(FluidPressure, topic, qos)
+                              for topic in interfaces.PRESSURE_TOPICS]
+        self.diag_pub = self.create_publisher(
+            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
+                                 interfaces.control_subscriber_qos())
+        self.create_service(Trigger, ESTOP_SERVICE, self._on_estop)
+        self.create_service(Trigger, RESET_ESTOP_SERVICE, self._on_reset_estop)
+        self._state_msg = JointState(name=[interfaces.JOINT_NAME])
+        self._pressure_msgs = [FluidPressure(variance=0.0) for _ in self.pressure_pubs]
+
+        from rclpy.clock import Clock, ClockType
+        self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._stop = threading.Event()
+        self._receiver = threading.Thread(target=self._receive_loop, name='driver_receiver',
+                                          daemon=True)
+        self._receiver.start()
+        local = '%s:%d' % self.transport.local_address
+        self.get_logger().info(
+            f'device {settings.device_address}:{settings.device_port}, listening on {local}; '
+            f'publishing {interfaces.STATE_TOPIC}, {", ".join(interfaces.PRESSURE_TOPICS)}')
+
+    def _on_settings(self, settings):
+        with self._lock:
+            self.core.apply_settings(settings)
+
+    # -- device -> topics ------------------------------------------------------------
+    def _receive_loop(self):
+        poll = min(0.005, self.core.settings.stale_timeout / 4.0)
+        while not self._stop.is_set():
+            try:
+                data = self.transport.receive(poll)
+            except OSError:      # the socket was closed at shutdown
+                break
+            now_ns = time.monotonic_ns()
+            stamp_ns = self.get_clock().now().nanoseconds
+            with self._lock:
+                sample = (self.core.on_datagram(data, now_ns, stamp_ns)
+                          if data is not None else None)
+                self.core.poll(now_ns)
+                events = self.core.take_events()
+            try:
+                if sample is not None:
+                    self._publish(sample)
+                self._log(events)
+            except Exception:  # noqa: BLE001 - Ctrl-C shuts the context down first
+                if not self.context.ok():
+                    break
+                raise
+
+    def _publish(self, sample):
+        msg = self._state_msg
+        interfaces.set_stamp(msg.header.stamp, sample.stamp_ns)
+        msg.position = [sample.position]
+        msg.velocity = [sample.velocity]
+        msg.effort = [sample.force]
+        for pmsg, pressure in zip(self._pressure_msgs, (sample.pressure_1, sample.pressure_2)):
+            pmsg.header.stamp = msg.header.stamp
+            pmsg.fluid_pressure = pressure
+        self.state_pub.publish(msg)
+        for pub, pmsg in zip(self.pressure_pubs, self._pressure_msgs):
+            pub.publish(pmsg)
+
+    # -- topics -> device ------------------------------------------------------------
+    def _on_command(self, msg):
+        voltage = msg.effort[0] if len(msg.effort) == 1 else float('nan')
+        with self._lock:
+            self.core.on_command(voltage, interfaces.stamp_to_ns(msg.header.stamp),
+                                 time.monotonic_ns())
+            events = self.core.take_events()
+        self._log(events)
+
+    def _on_estop(self, request, response):
+        return self._trigger(response, self.core.estop)
+
+    def _on_reset_estop(self, request, response):
+        return self._trigger(response, self.core.reset_estop)
+
+    def _trigger(self, response, action):
+        with self._lock:
+            response.success, response.message = action(time.monotonic_ns())
+            events = self.core.take_events()
+        self._log(events)
+        if not response.success:
+            self.get_logger().warn(response.message)
+        return response
+
+    # -- diagnostics and shutdown ----------------------------------------------------
+    def _log(self, events):
+        logger = self.get_logger()
+        for level, text in events:   # one call site per severity (rclpy requires it)
+            if level == 'error':
+                logger.error(text)
+            elif level == 'warn':
+                logger.warn(text)
+            else:
+                logger.info(text)
+
+    def _publish_diagnostics(self):
+        with self._lock:
+            level, message, values = self.core.diagnostics(time.monotonic_ns())
+        values.update(foreign_datagrams=self.transport.foreign_datagrams,
+                      last_foreign_sender='%s:%d' % self.transport.last_foreign
+                      if self.transport.last_foreign else '',
+                      send_errors=self.transport.send_errors,
+                      last_send_error=self.transport.last_send_error)
+        if self.transport.foreign_datagrams and level == 'ok':
+            level, message = 'warn', 'datagrams from other addresses ignored'
+        self.diag_pub.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f'{self.get_name()}: device link', _LEVELS[level], message,
+                               values)))
+
+    def shutdown(self):
+        """Stop the receiver and leave the device at 0 V with its output disabled."""
+        self._stop.set()
+        self._receiver.join(timeout=1.0)
+        with self._lock:
+            self.core.release(time.monotonic_ns())
+        self.transport.close()
+
+
+def main(args=None):
+    return run(DriverNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

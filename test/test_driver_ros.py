@@ -1,0 +1,510 @@
+"""The hardware path over real topics and real UDP on loopback.
+
+device_emulator <-> LinkProxy <-> driver_node <-> controller. The proxy (in the test
+process) sits on the wire: it forwards frames both ways, records every frame (so the test
+sees the voltage the emulated valve applies and every command frame the driver sends), and
+cuts the link or injects bad frames. Every socket is on 127.0.0.1.
+
+Timeouts are set wider than the defaults (stale and watchdog 0.2 s, command 0.05 s) so a
+loaded 2-core machine does not trip them by accident; the behaviour is the same, and each
+test prints the reaction times it measured.
+"""
+import math
+import select
+import signal
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import FluidPressure, JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from pneumatic_plant import device_protocol as protocol
+from pneumatic_plant import interfaces
+from pneumatic_plant.device_protocol import SensorStatus
+from pneumatic_plant.model import AxisParameters, pneumatic_force
+from pneumatic_plant.params import load_parameters
+
+pytestmark = pytest.mark.ros
+
+LOOPBACK = '127.0.0.1'
+STALE_TIMEOUT = 0.2       # s, driver
+COMMAND_TIMEOUT = 0.05    # s, driver
+WATCHDOG_TIMEOUT = 0.2    # s, emulator
+START_TIMEOUT = 60.0      # s for processes to start on a busy machine
+
+
+def free_ports(count):
+    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    for s in sockets:
+        s.bind((LOOPBACK, 0))
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return ports
+
+
+class LinkProxy:
+    """The wire between driver_node (port ``driver_port``) and device_emulator.
+
+    The driver's device address is ``driver_side`` and the emulator's host address is
+    ``device_side``, so each sees the proxy as its peer. ``sensors`` and ``commands`` hold
+    (monotonic time, frame) of every frame each peer sent.
+    """
+
+    def __init__(self, driver_port, emulator_port):
+        self.driver = (LOOPBACK, driver_port)
+        self.emulator = (LOOPBACK, emulator_port)
+        self.driver_side = self._bind()
+        self.device_side = self._bind()
+        self.sensors, self.commands = [], []
+        self.forward_sensors = True
+        self.forward_commands = True
+        self.rewrite = None       # callable(data) -> [datagrams to send the driver instead]
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _bind():
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind((LOOPBACK, 0))
+        return s
+
+    @property
+    def ports(self):
+        return self.driver_side.getsockname()[1], self.device_side.getsockname()[1]
+
+    def _run(self):
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.driver_side, self.device_side], [], [], 0.05)
+            for sock in ready:
+                data, sender = sock.recvfrom(2048)
+                now = time.monotonic()
+                if sock is self.device_side and sender == self.emulator:
+                    with self._lock:
+                        self.sensors.append((now, protocol.unpack_sensor(data)))
+                        out = (self.rewrite(data) if self.rewrite else [data]) \
+                            if self.forward_sensors else []
+                    for datagram in out:
+                        self.driver_side.sendto(datagram, self.driver)
+                elif sock is self.driver_side and sender == self.driver:
+                    with self._lock:
+                        self.commands.append((now, protocol.unpack_command(data)))
+                        forward = self.forward_commands
+                    if forward:
+                        self.device_side.sendto(data, self.emulator)
+
+    def inject(self, data):
+        """Send ``data`` to the driver as if the device had sent it."""
+        self.driver_side.sendto(data, self.driver)
+
+    def since(self, t):
+        """(sensor frames, command frames) recorded after monotonic time ``t``."""
+        with self._lock:
+            return ([f for s, f in self.sensors if s > t], [f for s, f in self.commands if s > t])
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.driver_side.close()
+        self.device_side.close()
+
+
+class Topics:
+    """The test's view of the driver's topics, and a PD controller it can run itself."""
+
+    def __init__(self, ros):
+        self.ros = ros
+        node = ros.node
+        self.states, self.pressures = {}, ({}, {})
+        self.received_at = {}
+        self.diagnostics = None
+        self.target = None        # m; None = the test process sends no command
+        self.reference = {}       # stamp ns -> position, from reference_node
+        self.command_pub = node.create_publisher(
+            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+        node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
+                                 interfaces.recorder_subscriber_qos())
+        for i, topic in enumerate(interfaces.PRESSURE_TOPICS):
+            node.create_subscription(
+                FluidPressure, topic,
+                lambda msg, i=i: self.pressures[i].__setitem__(
+                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
+                interfaces.recorder_subscriber_qos())
+        node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+                                 self._on_diagnostics, 10)
+        node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                 self._on_reference, interfaces.reference_qos())
+
+    def _on_state(self, msg):
+        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        y, v = msg.position[0], msg.velocity[0]
+        self.states[stamp] = (y, v, msg.effort[0])
+        self.received_at[stamp] = time.monotonic()
+        if self.target is not None:
+            voltage = max(-10.0, min(10.0, 100.0 * (self.target - y) - 10.0 * v))
+            cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
+            cmd.header.stamp = msg.header.stamp
+            self.command_pub.publish(cmd)
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name.startswith('driver_node'):
+                self.diagnostics = (status.level, status.message,
+                                    {kv.key: kv.value for kv in status.values})
+
+    def _on_reference(self, msg):
+        start = interfaces.stamp_to_ns(msg.header.stamp)
+        for point in msg.points:
+            offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
+            self.reference[start + offset] = point.positions[0]
+
+    def counter(self, name):
+        return int(self.diagnostics[2][name]) if self.diagnostics else -1
+
+    def latest(self):
+        return self.states[max(self.states)] if self.states else None
+
+    def states_since(self, t):
+        return [s for s, r in self.received_at.items() if r > t]
+
+    def call(self, service):
+        client = self.ros.node.create_client(Trigger, service)
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(Trigger.Request())
+        assert self.ros.spin_until(future.done, timeout=10)
+        return future.result()
+
+
+class Rig:
+    """Emulator, proxy and driver on fresh loopback ports."""
+
+    def __init__(self, ros, launch, driver_args=(), emulator_args=()):
+        driver_port, emulator_port = free_ports(2)
+        self.proxy = LinkProxy(driver_port, emulator_port)
+        to_driver, to_emulator = self.proxy.ports
+        self.emulator = launch('pneumatic_plant', 'device_emulator',
+                               '--local-port', str(emulator_port),
+                               '--host-port', str(to_emulator),
+                               '--watchdog-timeout', str(WATCHDOG_TIMEOUT), *emulator_args)
+        self.driver = launch('pneumatic_plant', 'driver_node', '--ros-args',
+                             '-p', f'local_port:={driver_port}',
+                             '-p', f'device_port:={to_driver}',
+                             '-p', f'stale_timeout:={STALE_TIMEOUT}',
+                             '-p', f'command_timeout:={COMMAND_TIMEOUT}',
+                             '-p', 'safe_frame_period:=0.05',
+                             '-p', 'diagnostics_period:=0.1', *driver_args)
+        self.topics = Topics(ros)
+        self.ros = ros
+
+    def wait(self, predicate, timeout=20.0, what=''):
+        ok = self.ros.spin_until(predicate, timeout)
+        assert ok, f'timed out waiting for {what}\n--- driver:\n{self.driver.output()}' \
+                   f'\n--- emulator:\n{self.emulator.output()[-2000:]}'
+
+    def start(self, target=None):
+        """Wait until the driver publishes and (with ``target``) the PD loop holds it."""
+        self.wait(lambda: len(self.topics.states) > 50, START_TIMEOUT, 'the first samples')
+        if target is not None:
+            self.hold(target)
+
+    def hold(self, target, tolerance=0.002, timeout=20.0):
+        self.topics.target = target
+        self.wait(lambda: self.topics.latest() and
+                  abs(self.topics.latest()[0] - target) < tolerance, timeout,
+                  f'the piston at {target} m')
+
+    def close(self):
+        self.proxy.close()
+
+
+@pytest.fixture
+def rig(ros, launch):
+    made = []
+
+    def make(**kwargs):
+        made.append(Rig(ros, launch, **kwargs))
+        return made[-1]
+
+    yield make
+    for r in made:
+        r.close()
+
+
+def volts(frame):
+    return frame.voltage_mv / 1000.0
+
+
+# -- closed loop -------------------------------------------------------------------------
+def test_closed_loop_through_the_hardware_path(rig):
+    r = rig()
+    r.start(target=0.35)
+    topics, proxy = r.topics, r.proxy
+    t0 = time.monotonic()
+    r.wait(lambda: len(topics.states_since(t0)) > 500, what='500 more samples')
+    sensors, commands = proxy.since(t0)
+    stamps = sorted(topics.states_since(t0))[:-5]
+    axis = AxisParameters.from_parameters(load_parameters('driver_node'))
+    # One sample = state + both pressures with one stamp; effort = A1 p1 - A2 p2 - ...
+    r.wait(lambda: all(s in topics.pressures[0] and s in topics.pressures[1] for s in stamps),
+           what='the pressures of every sample')
+    for stamp in stamps:
+        y, v, effort = topics.states[stamp]
+        p1, p2 = topics.pressures[0][stamp], topics.pressures[1][stamp]
+        assert effort == pytest.approx(pneumatic_force(axis, p1, p2), abs=1e-9)
+    # The piston holds the target within 2 mm, and velocities are the device's.
+    assert all(abs(topics.states[s][0] - 0.35) < 0.002 for s in stamps)
+    # Every command frame answers a sensor frame that the emulator sent.
+    sent_sequences = {f.sequence for _, f in proxy.sensors}
+    assert commands and all(c.sensor_sequence in sent_sequences for c in commands)
+    assert all(c.enabled for c in commands)
+    # The emulated valve applies exactly what the driver sent.
+    sent_mv = {c.voltage_mv for c in commands} | {0}
+    applied = [f.applied_voltage_mv for f in sensors[len(sensors) // 2:]]
+    assert set(applied) <= sent_mv | {c.voltage_mv for _, c in proxy.commands}
+    assert not any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in sensors)
+    r.wait(lambda: topics.diagnostics and topics.counter('frames_published') > 1000,
+           what='diagnostics')
+    level, message, values = topics.diagnostics
+    assert values['stream'] == 'running' and values['velocity_source'] == 'device'
+    assert int(values['commands_unmatched']) == 0
+    print(f'\nclosed loop: command echo p50 {float(values["command_echo_p50_s"]) * 1e3:.2f} ms '
+          f'p99 {float(values["command_echo_p99_s"]) * 1e3:.2f} ms; frame interval p99 '
+          f'{float(values["frame_interval_p99_s"]) * 1e3:.2f} ms; late commands '
+          f'{values["commands_late"]}; keep-alives {values["sent_keepalive"]}')
+    # A clean stop leaves the device disabled at 0 V.
+    assert r.driver.stop() == 0
+    r.wait(lambda: any(not f.enabled for f in proxy.since(t0)[1][-3:]), 10, 'a last frame')
+    last = proxy.since(t0)[1][-1]
+    assert (last.voltage_mv, last.enabled) == (0, False)
+
+
+def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
+    r = rig()
+    r.start()
+    topics, proxy = r.topics, r.proxy
+    launch('pneumatic_controllers', 'reference_node')
+    smc = launch('pneumatic_controllers', 'smc_node')
+    r.wait(lambda: any(c.voltage_mv for _, c in proxy.commands), START_TIMEOUT,
+           'the first command of smc_node')
+    t0 = time.monotonic()
+    r.wait(lambda: topics.received_at[max(topics.received_at)] - t0 > 3.0, 30, '3 s of loop')
+    stamps = sorted(s for s in topics.states_since(t0 + 1.0) if s in topics.reference or True)
+    ref_t = np.array(sorted(topics.reference))
+    ref_y = np.array([topics.reference[t] for t in ref_t])
+    stamps = [s for s in stamps if ref_t[0] <= s <= ref_t[-1]]
+    y = np.array([topics.states[s][0] for s in stamps])
+    error = y - np.interp(stamps, ref_t, ref_y)
+    rms, peak = float(np.sqrt(np.mean(error ** 2))), float(np.max(np.abs(error)))
+    print(f'\nsmc_node through driver_node + device_emulator: {len(stamps)} samples, '
+          f'RMS error {rms * 1e3:.2f} mm, max {peak * 1e3:.2f} mm, stroke used '
+          f'{(y.max() - y.min()) * 1e3:.0f} mm')
+    assert y.max() - y.min() > 0.2          # it follows the 0.3 m peak-to-peak sine
+    assert rms < 0.01
+    # The controller dies: the driver's command timeout zeroes the valve (enabled, so the
+    # device watchdog does not trip) and says so once.
+    t_kill = time.monotonic()
+    smc.stop(signal.SIGKILL)
+    r.wait(lambda: (lambda c: len(c) > 20 and all(f.voltage_mv == 0 and f.enabled
+                                                   for f in c[-20:]))(proxy.since(t_kill)[1]),
+           what='keep-alive 0 V frames')
+    r.wait(lambda: (lambda s: len(s) > 20 and all(f.applied_voltage_mv == 0 for f in s[-20:]))(
+        proxy.since(t_kill)[0]), what='the valve at 0 V')
+    sensors = proxy.since(t_kill)[0]
+    assert not any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in sensors)
+    zero_at = next(t for t, f in proxy.sensors if t > t_kill and f.applied_voltage_mv == 0)
+    r.wait(lambda: topics.counter('command_timeouts') >= 1, what='the timeout counted')
+    assert r.driver.output().count('no valve command for') == 1
+    print(f'controller killed: valve at 0 V after {(zero_at - t_kill) * 1e3:.0f} ms '
+          f'(command_timeout {COMMAND_TIMEOUT * 1e3:.0f} ms)')
+
+
+# -- faults ------------------------------------------------------------------------------
+def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
+    r = rig()
+    r.start(target=0.40)
+    topics, proxy = r.topics, r.proxy
+    topics.target = 0.20                                 # moving when the link breaks
+    r.wait(lambda: topics.latest()[0] < 0.36, what='motion')
+    t_cut = time.monotonic()
+    proxy.forward_sensors = proxy.forward_commands = False
+    r.wait(lambda: any(not c.enabled for c in proxy.since(t_cut)[1]), what='a safe frame')
+    r.wait(lambda: any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in proxy.since(t_cut)[0]),
+           what='the emulator watchdog')
+    t_safe = next(t for t, c in proxy.commands if t > t_cut and not c.enabled)
+    t_trip = next(t for t, f in proxy.sensors if t > t_cut and
+                  f.status & SensorStatus.WATCHDOG_TRIPPED)
+    r.wait(lambda: topics.diagnostics and topics.diagnostics[2]['stream'] == 'stale',
+           what='stale on /diagnostics')
+    level, message, values = topics.diagnostics
+    assert level == DiagnosticArray().status.__class__ and False if False else level == 2
+    assert 'stale' in message
+    # Nothing was published without a frame, and the valve is off at the device.
+    assert not topics.states_since(t_cut + 0.05)
+    tripped = [f for f in proxy.since(t_trip - 1e-6)[0]]
+    assert all(f.applied_voltage_mv == 0 and not f.status & SensorStatus.ENABLED
+               for f in tripped)
+    safe = proxy.since(t_safe - 1e-6)[1]
+    assert all(c.voltage_mv == 0 and not c.enabled for c in safe)
+    print(f'\nlink cut: driver safe frame after {(t_safe - t_cut) * 1e3:.0f} ms (stale_timeout '
+          f'{STALE_TIMEOUT * 1e3:.0f} ms), emulator watchdog after '
+          f'{(t_trip - t_cut) * 1e3:.0f} ms (watchdog {WATCHDOG_TIMEOUT * 1e3:.0f} ms)')
+    assert t_safe - t_cut >= STALE_TIMEOUT * 0.9 and t_trip - t_cut >= WATCHDOG_TIMEOUT * 0.9
+    # The link comes back: samples flow again, the output stays off until reset_estop.
+    t_back = time.monotonic()
+    proxy.forward_sensors = proxy.forward_commands = True
+    r.wait(lambda: len(topics.states_since(t_back)) > 100, what='samples after the link')
+    assert all(not c.enabled and c.voltage_mv == 0 for c in proxy.since(t_back)[1])
+    assert topics.counter('commands_blocked') > 0 or r.wait(
+        lambda: topics.counter('commands_blocked') > 0, what='blocked commands') is None
+    response = topics.call('reset_estop')
+    assert response.success, response.message
+    r.hold(0.20)
+    assert any(c.enabled and c.voltage_mv for c in proxy.since(t_back)[1])
+
+
+def test_bad_frames_on_the_wire_are_dropped_counted_and_never_published(rig):
+    r = rig()
+    r.start(target=0.30)
+    topics, proxy = r.topics, r.proxy
+    plan = ['duplicate', 'reorder', 'out_of_range', 'pass'] * 5
+    held = []
+
+    def rewrite(data):
+        action = plan.pop(0) if plan else 'pass'
+        if action == 'duplicate':
+            return [data, data]
+        if action == 'reorder':              # this frame goes out after the next one
+            held.append(data)
+            return []
+        out = [data]
+        if action == 'out_of_range':         # chamber 1 reads 0 Pa (a broken wire)
+            raw = bytearray(data)
+            raw[20:24] = struct.pack('<i', 0)
+            raw[-2:] = struct.pack('<H', protocol.crc16(bytes(raw[:-2])))
+            out = [bytes(raw)]
+        if held:
+            out += [held.pop()]
+        return out
+
+    r.wait(lambda: topics.diagnostics is not None, what='diagnostics')
+    before = dict(topics.diagnostics[2])
+    proxy.rewrite = rewrite
+    good = proxy.sensors[-1][1]
+    frame = protocol.pack_sensor(good)
+    injected = {
+        'frames_bad_magic': [b'\x00' * 42, b'garbage that is not a frame'],
+        'frames_bad_version': [frame[:2] + b'\x09' + frame[3:]],
+        'frames_bad_type': [frame[:3] + b'\x02' + frame[4:]],
+        'frames_bad_length': [frame[:17], frame + b'\x00'],
+        'frames_bad_checksum': [frame[:-2] + bytes([frame[-2] ^ 0x10, frame[-1]])],
+    }
+    for datagrams in injected.values():
+        for data in datagrams:
+            proxy.inject(data)
+    r.wait(lambda: not plan and not held, what='the planned frames')
+
+    def grown(name):
+        return topics.counter(name) - int(before[name])
+
+    expected = {name: len(d) for name, d in injected.items()}
+    expected.update(frames_repeated=5, frames_old=5, frames_out_of_range=5)
+    r.wait(lambda: all(grown(n) >= v for n, v in expected.items()), what='the counters')
+    assert {n: grown(n) for n in expected} == expected
+    values = topics.diagnostics[2]
+    rejected = sum(int(values[n]) for n in values if n.startswith('frames_bad_')) + \
+        int(values['frames_repeated']) + int(values['frames_old']) + \
+        int(values['frames_out_of_range']) + int(values['frames_sensor_fault'])
+    assert int(values['frames_received']) == int(values['frames_published']) + rejected
+    assert min(topics.pressures[0].values()) > 2.0e4     # the 0 Pa readings never went out
+    assert len(set(topics.states)) == len(topics.states)
+    # The loop carried on regardless.
+    assert abs(topics.latest()[0] - 0.30) < 0.002
+
+
+def test_sensor_out_of_range_for_longer_than_the_stale_time_goes_safe(rig):
+    r = rig()
+    r.start(target=0.30)
+    topics, proxy = r.topics, r.proxy
+
+    def broken_position(data):                          # the encoder reads 1 m
+        raw = bytearray(data)
+        raw[16:20] = struct.pack('<i', 1_000_000)
+        raw[-2:] = struct.pack('<H', protocol.crc16(bytes(raw[:-2])))
+        return [bytes(raw)]
+
+    t_fault = time.monotonic()
+    proxy.rewrite = broken_position
+    r.wait(lambda: any(not c.enabled for c in proxy.since(t_fault)[1]), what='a safe frame')
+    r.wait(lambda: topics.diagnostics[2]['stream'] == 'stale', what='stale')
+    assert all(topics.states[s][0] < 0.61 for s in topics.states)
+    assert topics.counter('frames_out_of_range') > 50
+    assert not topics.states_since(t_fault + 0.05)
+
+
+def test_estop_during_motion_holds_the_valve_until_reset(rig):
+    r = rig()
+    r.start(target=0.20)
+    topics, proxy = r.topics, r.proxy
+    topics.target = 0.45
+    r.wait(lambda: topics.latest()[1] > 0.05, what='motion')
+    t_stop = time.monotonic()
+    response = topics.call('estop')
+    assert response.success and 'reset_estop' in response.message
+    r.wait(lambda: (lambda s: len(s) > 50)(proxy.since(t_stop)[0]), what='frames after e-stop')
+    first_off = next(t for t, c in proxy.commands if t > t_stop and not c.enabled)
+    after = proxy.since(first_off - 1e-6)
+    assert all(c.voltage_mv == 0 and not c.enabled for c in after[1])
+    r.wait(lambda: (lambda s: s and all(f.applied_voltage_mv == 0 and
+                                        not f.status & SensorStatus.ENABLED
+                                        for f in s[-20:]))(proxy.since(first_off)[0]),
+           what='the valve off')
+    r.wait(lambda: topics.counter('commands_blocked') > 20, what='blocked commands')
+    assert topics.diagnostics[2]['estop'] == 'True'
+    stopped_at = topics.latest()[0]
+    assert stopped_at < 0.45 - 0.01                      # it did not reach the target
+    response = topics.call('reset_estop')
+    assert response.success, response.message
+    r.hold(0.45)
+    print(f'\ne-stop at {stopped_at:.3f} m; after reset the piston reached 0.45 m')
+
+
+def test_driver_killed_the_device_watchdog_zeroes_the_valve(rig):
+    r = rig()
+    r.start(target=0.40)
+    topics, proxy = r.topics, r.proxy
+    topics.target = 0.10
+    r.wait(lambda: proxy.sensors[-1][1].applied_voltage_mv < -1000, what='the valve driven')
+    t_kill = time.monotonic()
+    r.driver.stop(signal.SIGKILL)
+    r.wait(lambda: any(f.status & SensorStatus.WATCHDOG_TRIPPED
+                       for f in proxy.since(t_kill)[0]), what='the watchdog')
+    t_trip = next(t for t, f in proxy.sensors if t > t_kill and
+                  f.status & SensorStatus.WATCHDOG_TRIPPED)
+    r.wait(lambda: len(proxy.since(t_trip)[0]) > 20, what='frames after the trip')
+    held = proxy.since(t_kill)[0]
+    assert all(f.applied_voltage_mv == 0 for f in proxy.since(t_trip - 1e-6)[0])
+    assert any(f.applied_voltage_mv != 0 for f in held[:5])   # it was driving until then
+    print(f'\ndriver killed: emulator watchdog tripped after {(t_trip - t_kill) * 1e3:.0f} ms '
+          f'(watchdog {WATCHDOG_TIMEOUT * 1e3:.0f} ms)')
+
+
+# -- configuration -----------------------------------------------------------------------
+@pytest.mark.parametrize('override, name', [
+    ('calibration.position_scale:=0.0', 'calibration.position_scale'),
+    ('pressure_range_max:=3.0e5', 'pressure_range_max'),
+    ('device_address:=127.0.0.300', 'device_address'),
+    ('local_address:=192.0.2.1', 'local_address'),   # not this machine's: bind fails
+])
+def test_bad_configuration_stops_the_driver_naming_it(launch, override, name):
+    driver = launch('pneumatic_plant', 'driver_node', '--ros-args', '-p', override,
+                    '-p', 'local_port:=0')
+    assert driver.wait(timeout=30) == 2
+    assert f'"{name}"' in driver.output()
