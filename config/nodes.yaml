@@ -11,6 +11,8 @@ plant_node:
     lockstep_timeout: 10.0       # s (wall clock) to wait for the command answering a sample
     lockstep_resend_period: 0.1  # s (wall clock) between re-sends of an unanswered sample
     lockstep_subscribers: 1      # in lockstep, wait until this many nodes subscribe to state
+    realtime_loop: deadline      # deadline: sleep to absolute deadlines + short final spin | timer: rclpy timer
+    deadline_spin_margin: 1.0e-4 # s before each deadline spent polling instead of sleeping
 
 driver_node:
   ros__parameters:
@@ -119,9 +121,12 @@ smc_node:
     u_clamp_min: -10.0           # V
     u_clamp_max: 10.0            # V
 
-# Settings every controller node has.
+# Settings every node has (the controller.* group only matters to controllers).
 /**:
   ros__parameters:
+    executor: events             # events (rclpy EventsExecutor) | single_threaded
+    realtime_priority: 0         # > 0: SCHED_FIFO priority (needs permission; warns if refused)
+    lock_memory: false           # true: mlockall (needs permission; warns if refused)
     controller:
       stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait
       sync_timeout: 0.002          # s (wall clock, realtime): a sample whose parts are not all in
@@ -131,8 +136,10 @@ smc_node:
 
 evaluator_node:
   ros__parameters:
-    output: ""                   # bag directory; "" = runs/<date>_<time>
-    duration: 0.0                # s of trial; 0 = until stopped
+    output: ""                   # bag directory; "" = runs/<date>_<time> (relative to the cwd)
+    duration: 0.0                # s of sample time (state stamps) to record; 0 = until stopped
     compression: zstd            # zstd | lz4 | none
     chunk_size: 1048576          # bytes of uncompressed messages per chunk
     metrics_period: 0.5          # s (wall clock) between published metrics
+    steady_state_after: 1.0      # s from the first sample: max |e| after it is "steady" (1 Hz sine: one period)
+    end_timeout: 1.0             # s (wall clock) to wait, once duration is reached, for the other streams to catch up

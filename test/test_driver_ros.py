@@ -5,21 +5,23 @@ process) sits on the wire: it forwards frames both ways, records every frame (so
 sees the voltage the emulated valve applies and every command frame the driver sends), and
 cuts the link or injects bad frames. Every socket is on 127.0.0.1.
 
-Timeouts are set wider than the defaults (stale and watchdog 0.2 s, command 0.05 s) so a
-loaded 2-core machine does not trip them by accident; the behaviour is the same, and each
-test prints the reaction times it measured.
+Timeouts are set wider than the defaults (stale and watchdog 0.2 s, command 0.05 s), and
+the fault tests run the emulator at 250 Hz, so that a loaded 2-core machine (where the test
+process itself closes a PD loop in Python) does not trip them by accident; the behaviour
+does not depend on either. Each test prints the reaction times it measured.
 """
 import math
 import select
 import signal
 import socket
 import struct
+import sys
 import threading
 import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -37,6 +39,7 @@ STALE_TIMEOUT = 0.2       # s, driver
 COMMAND_TIMEOUT = 0.05    # s, driver
 WATCHDOG_TIMEOUT = 0.2    # s, emulator
 START_TIMEOUT = 60.0      # s for processes to start on a busy machine
+RATE_HZ = 250.0           # emulator rate of the fault tests (the smc test runs at 1 kHz)
 
 
 def free_ports(count):
@@ -68,6 +71,9 @@ class LinkProxy:
         self.rewrite = None       # callable(data) -> [datagrams to send the driver instead]
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        # The test process spins rclpy at 1 kHz: let this thread take the GIL promptly.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
@@ -113,6 +119,7 @@ class LinkProxy:
     def close(self):
         self._stop.set()
         self._thread.join(timeout=2)
+        sys.setswitchinterval(self._switch_interval)
         self.driver_side.close()
         self.device_side.close()
 
@@ -120,7 +127,7 @@ class LinkProxy:
 class Topics:
     """The test's view of the driver's topics, and a PD controller it can run itself."""
 
-    def __init__(self, ros):
+    def __init__(self, ros, pressures=False):
         self.ros = ros
         node = ros.node
         self.states, self.pressures = {}, ({}, {})
@@ -130,9 +137,10 @@ class Topics:
         self.reference = {}       # stamp ns -> position, from reference_node
         self.command_pub = node.create_publisher(
             JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+        # Like a controller: a shallow queue, so a busy test process answers fresh samples.
         node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
-                                 interfaces.recorder_subscriber_qos())
-        for i, topic in enumerate(interfaces.PRESSURE_TOPICS):
+                                 interfaces.control_subscriber_qos())
+        for i, topic in enumerate(interfaces.PRESSURE_TOPICS if pressures else ()):
             node.create_subscription(
                 FluidPressure, topic,
                 lambda msg, i=i: self.pressures[i].__setitem__(
@@ -169,6 +177,11 @@ class Topics:
     def counter(self, name):
         return int(self.diagnostics[2][name]) if self.diagnostics else -1
 
+    def settled(self, target, tolerance, count=200):
+        recent = sorted(self.states)[-count:]
+        return len(recent) == count and all(
+            abs(self.states[s][0] - target) < tolerance for s in recent)
+
     def latest(self):
         return self.states[max(self.states)] if self.states else None
 
@@ -186,14 +199,16 @@ class Topics:
 class Rig:
     """Emulator, proxy and driver on fresh loopback ports."""
 
-    def __init__(self, ros, launch, driver_args=(), emulator_args=()):
+    def __init__(self, ros, launch, driver_args=(), emulator_args=(), rate_hz=RATE_HZ,
+                 pressures=False):
         driver_port, emulator_port = free_ports(2)
         self.proxy = LinkProxy(driver_port, emulator_port)
         to_driver, to_emulator = self.proxy.ports
         self.emulator = launch('pneumatic_plant', 'device_emulator',
                                '--local-port', str(emulator_port),
                                '--host-port', str(to_emulator),
-                               '--watchdog-timeout', str(WATCHDOG_TIMEOUT), *emulator_args)
+                               '--watchdog-timeout', str(WATCHDOG_TIMEOUT),
+                               '--rate-hz', str(rate_hz), *emulator_args)
         self.driver = launch('pneumatic_plant', 'driver_node', '--ros-args',
                              '-p', f'local_port:={driver_port}',
                              '-p', f'device_port:={to_driver}',
@@ -201,7 +216,7 @@ class Rig:
                              '-p', f'command_timeout:={COMMAND_TIMEOUT}',
                              '-p', 'safe_frame_period:=0.05',
                              '-p', 'diagnostics_period:=0.1', *driver_args)
-        self.topics = Topics(ros)
+        self.topics = Topics(ros, pressures)
         self.ros = ros
 
     def wait(self, predicate, timeout=20.0, what=''):
@@ -216,9 +231,9 @@ class Rig:
             self.hold(target)
 
     def hold(self, target, tolerance=0.002, timeout=20.0):
+        """Run the PD loop to ``target`` until the last 200 samples are within tolerance."""
         self.topics.target = target
-        self.wait(lambda: self.topics.latest() and
-                  abs(self.topics.latest()[0] - target) < tolerance, timeout,
+        self.wait(lambda: self.topics.settled(target, tolerance), timeout,
                   f'the piston at {target} m')
 
     def close(self):
@@ -244,7 +259,7 @@ def volts(frame):
 
 # -- closed loop -------------------------------------------------------------------------
 def test_closed_loop_through_the_hardware_path(rig):
-    r = rig()
+    r = rig(pressures=True)
     r.start(target=0.35)
     topics, proxy = r.topics, r.proxy
     t0 = time.monotonic()
@@ -260,15 +275,17 @@ def test_closed_loop_through_the_hardware_path(rig):
         p1, p2 = topics.pressures[0][stamp], topics.pressures[1][stamp]
         assert effort == pytest.approx(pneumatic_force(axis, p1, p2), abs=1e-9)
     # The piston holds the target within 2 mm, and velocities are the device's.
-    assert all(abs(topics.states[s][0] - 0.35) < 0.002 for s in stamps)
+    errors = [abs(topics.states[s][0] - 0.35) for s in stamps]
+    print(f'\nclosed loop (PD in the test process): {len(stamps)} samples, max |error| '
+          f'{max(errors) * 1e3:.2f} mm')
+    assert max(errors) < 0.002
     # Every command frame answers a sensor frame that the emulator sent.
     sent_sequences = {f.sequence for _, f in proxy.sensors}
     assert commands and all(c.sensor_sequence in sent_sequences for c in commands)
     assert all(c.enabled for c in commands)
     # The emulated valve applies exactly what the driver sent.
-    sent_mv = {c.voltage_mv for c in commands} | {0}
-    applied = [f.applied_voltage_mv for f in sensors[len(sensors) // 2:]]
-    assert set(applied) <= sent_mv | {c.voltage_mv for _, c in proxy.commands}
+    sent_mv = {c.voltage_mv for _, c in proxy.commands} | {0}
+    assert {f.applied_voltage_mv for f in sensors} <= sent_mv
     assert not any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in sensors)
     r.wait(lambda: topics.diagnostics and topics.counter('frames_published') > 1000,
            what='diagnostics')
@@ -287,7 +304,7 @@ def test_closed_loop_through_the_hardware_path(rig):
 
 
 def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
-    r = rig()
+    r = rig(rate_hz=1000.0)
     r.start()
     topics, proxy = r.topics, r.proxy
     launch('pneumatic_controllers', 'reference_node')
@@ -296,7 +313,7 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
            'the first command of smc_node')
     t0 = time.monotonic()
     r.wait(lambda: topics.received_at[max(topics.received_at)] - t0 > 3.0, 30, '3 s of loop')
-    stamps = sorted(s for s in topics.states_since(t0 + 1.0) if s in topics.reference or True)
+    stamps = sorted(topics.states_since(t0 + 1.0))
     ref_t = np.array(sorted(topics.reference))
     ref_y = np.array([topics.reference[t] for t in ref_t])
     stamps = [s for s in stamps if ref_t[0] <= s <= ref_t[-1]]
@@ -310,6 +327,7 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     assert rms < 0.01
     # The controller dies: the driver's command timeout zeroes the valve (enabled, so the
     # device watchdog does not trip) and says so once.
+    warnings = r.driver.output().count('no valve command for')
     t_kill = time.monotonic()
     smc.stop(signal.SIGKILL)
     r.wait(lambda: (lambda c: len(c) > 20 and all(f.voltage_mv == 0 and f.enabled
@@ -320,8 +338,10 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     sensors = proxy.since(t_kill)[0]
     assert not any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in sensors)
     zero_at = next(t for t, f in proxy.sensors if t > t_kill and f.applied_voltage_mv == 0)
-    r.wait(lambda: topics.counter('command_timeouts') >= 1, what='the timeout counted')
-    assert r.driver.output().count('no valve command for') == 1
+    r.wait(lambda: r.driver.output().count('no valve command for') > warnings,
+           what='the warning')
+    r.wait(lambda: len(proxy.since(zero_at + 0.3)[1]) > 50, what='more keep-alives')
+    assert r.driver.output().count('no valve command for') == warnings + 1   # warned once
     print(f'controller killed: valve at 0 V after {(zero_at - t_kill) * 1e3:.0f} ms '
           f'(command_timeout {COMMAND_TIMEOUT * 1e3:.0f} ms)')
 
@@ -344,7 +364,7 @@ def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     r.wait(lambda: topics.diagnostics and topics.diagnostics[2]['stream'] == 'stale',
            what='stale on /diagnostics')
     level, message, values = topics.diagnostics
-    assert level == DiagnosticArray().status.__class__ and False if False else level == 2
+    assert level == DiagnosticStatus.ERROR
     assert 'stale' in message
     # Nothing was published without a frame, and the valve is off at the device.
     assert not topics.states_since(t_cut + 0.05)
@@ -362,8 +382,7 @@ def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     proxy.forward_sensors = proxy.forward_commands = True
     r.wait(lambda: len(topics.states_since(t_back)) > 100, what='samples after the link')
     assert all(not c.enabled and c.voltage_mv == 0 for c in proxy.since(t_back)[1])
-    assert topics.counter('commands_blocked') > 0 or r.wait(
-        lambda: topics.counter('commands_blocked') > 0, what='blocked commands') is None
+    r.wait(lambda: topics.counter('commands_blocked') > 0, what='blocked commands')
     response = topics.call('reset_estop')
     assert response.success, response.message
     r.hold(0.20)

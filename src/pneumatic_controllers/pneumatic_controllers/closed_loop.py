@@ -1,7 +1,9 @@
 """A controller and the simulated axis in one loop, without ROS (the lockstep loop's twin).
 
 Sample k is the state at t_k = k * period; the controller answers it with the reference at
-t_k, and the voltage is held over [t_k, t_{k+1}] (what plant_node does in lockstep).
+t_k, and the voltage is held over [t_k, t_{k+1}] (what plant_node does in lockstep). Times
+are computed as the nodes compute them (integer-ns stamps; t_k = stamp / 1e9, dt = period_ns
+* 1e-9), so a lockstep run over ROS gives the same commands bit for bit.
 """
 from dataclasses import dataclass
 
@@ -38,22 +40,24 @@ def run(controller, profile, params, duration, period=1e-3, initial_state=None,
     :param velocity_estimator: when given, the controller sees its estimate instead of
         the simulated velocity (a rig that measures position only).
     """
-    simulator = Simulator(params, period)
+    period_ns = round(period * 1e9)
+    simulator = Simulator(params, period_ns * 1e-9)
     simulator.reset(initial_state)
     steps = int(round(duration / period))
-    t = np.arange(steps) * period
+    t = np.array([k * period_ns / 1e9 for k in range(steps)])
     y_d, y, voltage = np.empty(steps), np.empty(steps), np.empty(steps)
     terms = {name: np.empty(steps) for name in controller.term_names()}
     state = simulator.state
     for k in range(steps):
-        dt = period if k else 0.0
-        reference = profile.evaluate(t[k])
+        dt = period_ns * 1e-9 if k else 0.0
+        reference = profile.evaluate(float(t[k]))
         sample = state
         if velocity_estimator is not None:
             sample = (state[0], velocity_estimator.update(state[0], dt), state[2], state[3])
-        voltage[k], values = controller.update(sample, reference, dt)
+        u, values = controller.update(sample, reference, dt)
+        voltage[k] = u
         for name, value in values.items():
             terms[name][k] = value
         y_d[k], y[k] = reference[0], state[0]
-        state = simulator.step(voltage[k])
+        state = simulator.step(u)
     return LoopResult(t, y_d, y, y_d - y, voltage, terms)

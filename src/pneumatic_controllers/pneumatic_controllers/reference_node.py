@@ -10,8 +10,8 @@ k * sample_period, covering at least [now, now + horizon]. The profile
   simulated time 0, and the node follows /clock itself: the first message goes out as soon
   as the first /clock arrives, and later ones when /clock passes their due time. While
   simulated time stands still (the plant waits for a command) the latest message is
-  re-sent every ``RESEND_PERIOD`` s of wall time, so a controller that joined late still
-  gets it;
+  re-sent every ``RESEND_PERIOD`` s of wall time (at most ``RESEND_LIMIT`` times in a
+  row), so a controller whose subscription matched late still gets it;
 * otherwise (realtime) a timer on the system clock drives it, and the origin is the grid
   instant at which the node started.
 
@@ -35,6 +35,7 @@ from pneumatic_plant.params import ConfigError, load_parameters, require
 from . import profiles
 
 RESEND_PERIOD = 0.1        # s, wall clock
+RESEND_LIMIT = 50          # re-sends while time stands still (5 s), then silence
 DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
 
 
@@ -98,6 +99,7 @@ class ReferenceNode(Node):
         self.latest_ns = None            # latest time seen
         self._message = None             # latest message published
         self._resent_at_ns = None        # latest time at the last (re-)send
+        self._stalled_resends = 0
         self.messages_published = 0
         self.resends = 0
         wall = RclClock(clock_type=ClockType.STEADY_TIME)
@@ -156,9 +158,14 @@ class ReferenceNode(Node):
 
     def _resend_if_stalled(self):
         """Simulated time has not moved since the last (re-)send: send the message again."""
-        if self._message is not None and self.latest_ns == self._resent_at_ns:
+        if self._message is None:
+            return
+        if self.latest_ns != self._resent_at_ns:
+            self._stalled_resends = 0
+        elif self._stalled_resends < RESEND_LIMIT:
             self.publisher.publish(self._message)
             self.resends += 1
+            self._stalled_resends += 1
         self._resent_at_ns = self.latest_ns
 
     def _publish_diagnostics(self):

@@ -14,7 +14,9 @@ Rules, in stamp order:
 * handing out sample s drops every older sample still waiting (incomplete or uncovered):
   the controller has moved on (``superseded``);
 * an incomplete sample whose first part came more than ``sync_timeout`` s (wall clock)
-  ago is dropped (``sync_timeouts``);
+  ago is dropped once a newer sample has begun to arrive (``sync_timeouts``): in realtime
+  the plant has moved on; in lockstep no newer sample comes before this one is answered,
+  so a slow part only delays the answer (the plant re-sends the sample);
 * a part of an answered sample is a repeat: for its state part the cached command is
   returned to be published again (``repeats``);
 * a part older than the last answered sample and not in the cache is ``late``, dropped;
@@ -99,8 +101,9 @@ class SampleSync:
         return event, None
 
     def expire(self, now):
-        """Drop incomplete samples that waited more than ``sync_timeout`` s; returns how many."""
-        old = [s for s in self._stamps if len(self._waiting[s]) < len(PARTS)
+        """Drop incomplete samples that waited more than ``sync_timeout`` s while a newer
+        one is waiting; returns how many."""
+        old = [s for s in self._stamps[:-1] if len(self._waiting[s]) < len(PARTS)
                and now - self._first_seen[s] > self.sync_timeout]
         for stamp in old:
             self._drop(stamp)

@@ -111,7 +111,8 @@ def bag_files(path):
     metadata = path / 'metadata.yaml'
     if metadata.is_file():
         try:
-            info = yaml.safe_load(metadata.read_text())['rosbag2_bagfile_information']
+            loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+            info = yaml.load(metadata.read_text(), Loader=loader)['rosbag2_bagfile_information']
             storage = info.get('storage_identifier', '')
             names = list(info.get('relative_file_paths') or [])
         except (OSError, yaml.YAMLError, TypeError, KeyError, AttributeError) as exc:
@@ -199,7 +200,7 @@ class _McapFile:
         self.path = path
         self.schemas, self.channels, self.chunks = {}, {}, []
         self.top_level_messages = {}       # channel -> [record offsets] (unchunked files)
-        self.truncated, self.problem = False, ''
+        self.truncated, self.problem, self.scanned = False, '', False
         try:
             self._file = open(path, 'rb')
             size = self._file.seek(0, 2)
@@ -268,9 +269,14 @@ class _McapFile:
         return False
 
     def _scan(self):
-        """Walk the records from the start: the fallback without summary or indexes."""
+        """Walk the records from the start: the fallback without summary or indexes.
+
+        A file that does not end with its summary and footer counts as truncated, even
+        when its data section is complete (the recorder died while closing it).
+        """
+        self.scanned = True
         buf, size, pos = self.buf, self.size, len(MAGIC)
-        finished, chunk = False, None
+        data_end, chunk = None, None
         while pos + 9 <= size:
             opcode, length = _RECORD.unpack_from(buf, pos)
             body, end = pos + 9, pos + 9 + length
@@ -298,15 +304,20 @@ class _McapFile:
             elif opcode == OP_MESSAGE_INDEX and chunk is not None:
                 chunk.indexes[_U16.unpack_from(buf, body)[0]] = pos
             elif opcode in (OP_DATA_END, OP_FOOTER):
-                finished = True
+                data_end = pos
                 break
             pos = end
         if chunk is not None:
             chunk.indexes_complete = False     # its index group may be cut short
-        if not finished:
-            self.truncated = True
-            if not self.problem:
-                self.problem = f'the file ends at byte {size} without a summary'
+        footer = size - len(MAGIC) - FOOTER_SIZE
+        if data_end is not None and footer > data_end and bytes(buf[size - len(MAGIC):]) == MAGIC:
+            return                             # complete, only without a usable summary
+        self.truncated = True
+        if data_end is not None:
+            self.problem = (f'the summary after byte {data_end} is cut off '
+                            '(all data before it is complete)')
+        elif not self.problem:
+            self.problem = f'the file ends at byte {size} without a summary'
 
     # -- chunk contents -----------------------------------------------------------------
 
@@ -428,6 +439,7 @@ class _Collector:
 
     def __init__(self):
         self.parts = {role: [] for role, _, _ in ROLES}
+        self.trajectory_layouts = {}
 
     def add(self, role, data, offsets, source):
         """Decode the messages of ``role`` whose records start at ``offsets`` in ``data``."""
@@ -435,14 +447,12 @@ class _Collector:
             return
         safe = np.minimum(offsets, max(data.size - MESSAGE_PREFIX, 0))
         opcodes = data[safe]
-        idx = safe[:, None] + np.arange(1, 9)
-        lengths = data[idx].view('<u8').reshape(-1).astype(np.int64)
+        lengths = cdr.gather(data, safe + 1, '<u8').astype(np.int64)
         starts = offsets + MESSAGE_PREFIX
         bad = (offsets != safe) | (opcodes != OP_MESSAGE) | (offsets + 9 + lengths > data.size)
         if np.any(bad):
             raise BagError(f'{source}: message index points outside its chunk (damaged bag)')
-        log_idx = (offsets + 15)[:, None] + np.arange(8)
-        log_ns = data[log_idx].view('<u8').reshape(-1).astype(np.int64)
+        log_ns = cdr.gather(data, offsets + 15, '<u8').astype(np.int64)
         sizes = lengths - (MESSAGE_PREFIX - 9)
         try:
             if role in ('state', 'command'):
@@ -453,10 +463,9 @@ class _Collector:
             elif role.startswith('pressure'):
                 self.parts[role].append((log_ns, cdr.fluid_pressure_arrays(data, starts, sizes)))
             else:
-                view = memoryview(data)
-                for k in range(starts.size):
-                    msg = cdr.decode_joint_trajectory(view[starts[k]:starts[k] + sizes[k]])
-                    self.parts[role].append((int(log_ns[k]), msg))
+                messages = cdr.joint_trajectory_arrays(data, starts, sizes,
+                                                       self.trajectory_layouts)
+                self.parts[role].extend(zip(log_ns.tolist(), messages))
         except cdr.CdrError as exc:
             raise BagError(f'{source}: a {role} message does not decode ({exc})') from None
 
@@ -495,7 +504,7 @@ class _Collector:
 def _read_file(mcap, topics, namespace, collector, counts):
     """Decode one file's wanted channels into ``collector``; returns (resolved, namespace)."""
     source = str(mcap.path)
-    if mcap.truncated:
+    if mcap.scanned:
         _complete_channels_from_chunks(mcap)
     channel_types = {}
     for channel in mcap.channels.values():
@@ -598,3 +607,34 @@ def read_bag(path, topics=Topics(), namespace=None):
                      truncated=truncated, problem='; '.join(problems),
                      read_seconds=time.perf_counter() - started, namespace=namespace,
                      warnings=warnings)
+
+
+def benchmark_reader(path, topics=Topics(), namespace=None, compare_rosbags=True):
+    """Read speed on the bag at ``path``: this reader against rosbags deserializing each.
+
+    :returns: {'messages': n, 'seconds': s, 'messages_per_second': r, and the same with a
+        ``rosbags_`` prefix when ``compare_rosbags``}; both read the same topics.
+    """
+    recording = read_bag(path, topics, namespace)
+    result = {'bag': str(path), 'messages': recording.messages_read,
+              'seconds': recording.read_seconds,
+              'messages_per_second': recording.messages_per_second,
+              'bytes': sum(f.stat().st_size for f in recording.files)}
+    if compare_rosbags:
+        from rosbags.highlevel import AnyReader
+        wanted = set(recording.topics.values())
+        started = time.perf_counter()
+        count = failed = 0
+        with AnyReader([Path(path)]) as reader:
+            connections = [c for c in reader.connections if c.topic in wanted]
+            for connection, _, raw in reader.messages(connections=connections):
+                try:
+                    reader.deserialize(raw, connection.msgtype)
+                    count += 1
+                except Exception:  # noqa: BLE001 - counted, the speed is what is measured
+                    failed += 1
+        seconds = time.perf_counter() - started
+        result.update(rosbags_messages=count, rosbags_failed=failed, rosbags_seconds=seconds,
+                      rosbags_messages_per_second=(count + failed) / seconds)
+        result['speedup'] = result['messages_per_second'] / result['rosbags_messages_per_second']
+    return result

@@ -16,6 +16,7 @@ import numpy as np
 
 from pneumatic_plant import interfaces
 
+from . import cdr
 from .mcap_recorder import BagRecorder, QosProfile
 
 AMPLITUDE, BIAS, FREQUENCY = 0.15, 0.25, 1.0      # m, m, Hz (the paper's sine)
@@ -49,11 +50,14 @@ class Template:
 
     :param msg: a message whose float fields to rewrite hold distinct marker values.
     :param markers: {name: [marker values]}; each marker must occur once in the bytes.
+    :param type_name: the message type; the bytes are cut to the size a subscriber
+        receives (:func:`pneumatic_eval.cdr.message_size`).
     """
 
-    def __init__(self, msg, markers):
+    def __init__(self, msg, markers, type_name):
         from rclpy.serialization import serialize_message
-        self.data = bytearray(serialize_message(msg))
+        data = serialize_message(msg)
+        self.data = bytearray(data[:cdr.message_size(data, type_name)])
         self.offsets = {}
         for name, values in markers.items():
             found = []
@@ -102,12 +106,14 @@ def _templates():
         trajectory.points.append(JointTrajectoryPoint(
             positions=[values[0]], velocities=[values[1]], accelerations=[values[2]],
             effort=[values[3]], time_from_start=Duration(sec=sec, nanosec=nanosec)))
+    types = interfaces.TOPIC_TYPES
     return {
-        'state': Template(state, {'y': [1.0e-300], 'dy': [2.0e-300], 'effort': [3.0e-300]}),
-        'pressure': Template(pressure, {'p': [4.0e-300]}),
-        'command': Template(command, {'v': [5.0e-300]}),
-        'reference': Template(trajectory, markers),
-        'clock': Template(Clock(), {}),
+        'state': Template(state, {'y': [1.0e-300], 'dy': [2.0e-300], 'effort': [3.0e-300]},
+                          types[interfaces.STATE_TOPIC]),
+        'pressure': Template(pressure, {'p': [4.0e-300]}, types[interfaces.PRESSURE_TOPICS[0]]),
+        'command': Template(command, {'v': [5.0e-300]}, types[interfaces.COMMAND_TOPIC]),
+        'reference': Template(trajectory, markers, types[interfaces.REFERENCE_TOPIC]),
+        'clock': Template(Clock(), {}, types[interfaces.CLOCK_TOPIC]),
     }
 
 

@@ -1,7 +1,7 @@
 """A recorded trial as arrays, and its evaluation: the glue shared by node and analyze.
 
-The evaluator node fills a :class:`Trial` message by message while it records; the bag
-reader fills one from a bag. :func:`evaluate` then does the same for both: sort the state
+The evaluator node fills a :class:`Trial` message by message while it records
+(:class:`TrialBuilder`); the bag reader fills one from a bag. :func:`evaluate` then does the same for both: sort the state
 samples by stamp (a sample re-sent in lockstep counts once), take the desired position at
 each stamp from the recorded reference through the controllers' own
 :class:`pneumatic_controllers.trajectory.ReferenceBuffer`, match each sample's command by
@@ -84,12 +84,11 @@ class Evaluation:
     t_s: np.ndarray
     y: np.ndarray
     y_d: np.ndarray
-    voltage: np.ndarray
-    conductance: np.ndarray
+    voltage: np.ndarray           # NaN where no command answered the sample
+    conductance: np.ndarray       # the paper's u, m^3/(s Pa)
     pressure_1: np.ndarray
     pressure_2: np.ndarray
-    running_t_s: np.ndarray
-    running_index: np.ndarray
+    running_index: np.ndarray     # I(e, u) over [0, t_s]
     duplicate_samples: int
 
 
@@ -128,36 +127,107 @@ def match_by_stamp(sample_stamps_ns, stamps_ns, values):
     return out, hit
 
 
-def desired_position(reference, stamps_ns):
-    """y_d (m) at each stamp from the recorded reference messages, NaN where uncovered.
+def reference_buffer(reference):
+    """A ReferenceBuffer holding the recorded reference messages, inserted in the order
+    they were received (as the controller's buffer got them).
 
-    The messages go into a :class:`~pneumatic_controllers.trajectory.ReferenceBuffer` in
-    the order they were received, as the controller's buffer got them.
+    :returns: (buffer, number of messages it rejected: unordered stamps, NaN/inf values).
     """
     from pneumatic_controllers.trajectory import ReferenceBuffer
 
-    buffer = ReferenceBuffer()
+    buffer, rejected = ReferenceBuffer(), 0
     for segment in reference:
-        buffer.insert(segment.times_ns, segment.y, segment.dy, segment.ddy, segment.dddy)
-    y_d = buffer.sample_many(np.asarray(stamps_ns, dtype=np.int64))[0]
-    return np.asarray(y_d, dtype=float)
+        try:
+            buffer.insert(segment.times_ns, segment.y, segment.dy, segment.ddy, segment.dddy)
+        except ValueError:
+            rejected += 1
+    return buffer, rejected
 
 
-def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STEADY_STATE_AFTER):
-    """:class:`Evaluation` of ``trial`` (see the module docstring)."""
+def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STEADY_STATE_AFTER,
+             buffer=None):
+    """:class:`Evaluation` of ``trial`` (see the module docstring).
+
+    :param buffer: the ReferenceBuffer to sample y_d from; default: one built from
+        ``trial.reference`` by :func:`reference_buffer` (the node passes the buffer it
+        filled message by message, which is the same).
+    """
+    if buffer is None:
+        buffer, _ = reference_buffer(trial.reference)
     state = trial.state
     stamps, (y,), duplicates = first_by_stamp(state.stamp_ns, state.position)
-    y_d = desired_position(trial.reference, stamps) if stamps.size else np.zeros(0)
+    y_d = np.asarray(buffer.sample_many(stamps)[0], dtype=float)
     voltage, matched = match_by_stamp(stamps, trial.command.stamp_ns, trial.command.voltage)
     result = metrics.trial_metrics(stamps, y, y_d, voltage, conductance_max, voltage_max,
                                    command_matched=matched,
                                    steady_state_after=steady_state_after)
     running_t, running = metrics.running_index(stamps, y, y_d, voltage, conductance_max,
                                                voltage_max)
-    t_s = (stamps - stamps[0]) * 1e-9 if stamps.size else np.zeros(0)
+    p1 = match_by_stamp(stamps, trial.pressure_1.stamp_ns, trial.pressure_1.pressure)[0]
+    p2 = match_by_stamp(stamps, trial.pressure_2.stamp_ns, trial.pressure_2.pressure)[0]
     return Evaluation(
-        metrics=result, stamp_ns=stamps, t_s=t_s, y=y, y_d=y_d, voltage=voltage,
-        conductance=conductance_max * voltage / voltage_max,
-        pressure_1=match_by_stamp(stamps, trial.pressure_1.stamp_ns, trial.pressure_1.pressure)[0],
-        pressure_2=match_by_stamp(stamps, trial.pressure_2.stamp_ns, trial.pressure_2.pressure)[0],
-        running_t_s=running_t, running_index=running, duplicate_samples=duplicates)
+        metrics=result, stamp_ns=stamps, t_s=running_t, y=y, y_d=y_d, voltage=voltage,
+        conductance=conductance_max * voltage / voltage_max, pressure_1=p1, pressure_2=p2,
+        running_index=running, duplicate_samples=duplicates)
+
+
+class _Column:
+    """A growing column of numbers: appended one by one, read as one numpy array."""
+
+    def __init__(self, dtype):
+        self.dtype, self.parts, self.pending = dtype, [], []
+
+    def append(self, value):
+        self.pending.append(value)
+
+    def array(self):
+        if self.pending:
+            self.parts = [np.concatenate(self.parts + [np.array(self.pending, dtype=self.dtype)])]
+            self.pending = []
+        return self.parts[0] if self.parts else np.zeros(0, dtype=self.dtype)
+
+
+class TrialBuilder:
+    """A :class:`Trial` filled one message at a time (the evaluator node's online copy).
+
+    Reference messages also go into :attr:`buffer` as they arrive, so evaluating needs no
+    rebuild; a message the buffer rejects is counted in :attr:`rejected_references`.
+    """
+
+    def __init__(self):
+        from pneumatic_controllers.trajectory import ReferenceBuffer
+        self.buffer = ReferenceBuffer()
+        self.rejected_references = 0
+        self._reference = []
+        self._columns = {name: (_Column(np.int64), _Column(np.int64), _Column(float))
+                         for name in ('state', 'pressure_1', 'pressure_2', 'command')}
+
+    def add(self, stream, log_ns, stamp_ns, value):
+        """One sample of ``stream`` ('state': position, 'pressure_1'/'pressure_2':
+        pressure, 'command': voltage)."""
+        log, stamp, values = self._columns[stream]
+        log.append(log_ns)
+        stamp.append(stamp_ns)
+        values.append(value)
+
+    def add_reference(self, segment):
+        self._reference.append(segment)
+        try:
+            self.buffer.insert(segment.times_ns, segment.y, segment.dy, segment.ddy,
+                               segment.dddy)
+        except ValueError:
+            self.rejected_references += 1
+
+    def count(self, stream):
+        log, _, _ = self._columns[stream]
+        return len(log.pending) + sum(p.size for p in log.parts)
+
+    def trial(self):
+        arrays = {name: tuple(c.array() for c in cols) for name, cols in self._columns.items()}
+        state = arrays['state']
+        nan = np.full(state[0].size, np.nan)
+        return Trial(state=StateSamples(*state, nan, nan),
+                     pressure_1=PressureSamples(*arrays['pressure_1']),
+                     pressure_2=PressureSamples(*arrays['pressure_2']),
+                     command=CommandSamples(*arrays['command']),
+                     reference=list(self._reference))

@@ -112,6 +112,29 @@ def test_joint_trajectory_with_missing_fields_and_two_joints():
     assert list(ddy) == [4.0] * 5
 
 
+def test_message_size_is_what_a_subscriber_receives():
+    # A raw subscription received 60 bytes for this message (rmw_fastrtps, Jazzy);
+    # serialize_message gives 68: 8 slack bytes after the two empty sequences.
+    msg = JointState(name=['valve'], effort=[1.0])
+    data = serialize_message(msg)
+    assert len(data) == 68
+    assert cdr.message_size(data, 'sensor_msgs/msg/JointState') == 60
+    assert cdr.decode_joint_state(data[:60]).effort == (1.0,)
+    full = serialize_message(joint_state(1))
+    assert cdr.message_size(full, 'sensor_msgs/msg/JointState') == len(full)
+    for msg, type_name in ((fluid_pressure(1, 2.0), 'sensor_msgs/msg/FluidPressure'),
+                           (trajectory(1, [(0, [1.0], [2.0], [3.0], [4.0])] * 3),
+                            'trajectory_msgs/msg/JointTrajectory')):
+        data = serialize_message(msg)
+        assert cdr.message_size(data, type_name) == len(data)
+
+
+def wire(msg, type_name):
+    """The bytes a subscriber receives for ``msg`` (serialize_message without slack)."""
+    data = serialize_message(msg)
+    return data[:cdr.message_size(data, type_name)]
+
+
 def test_errors_are_cdr_errors():
     data = serialize_message(joint_state(1))
     with pytest.raises(cdr.CdrError, match='ends at byte'):
@@ -180,3 +203,26 @@ def test_vectorized_decoders_reject_truncated_messages():
         cdr.fluid_pressure_arrays(buf, offsets[:1], lengths[:1] - 12)
     with pytest.raises(cdr.CdrError, match='JointState message 0'):
         cdr.joint_state_arrays(buf, offsets[1:], lengths[1:] - 20)
+
+
+def test_joint_trajectory_arrays_match_single_decoder():
+    data = []
+    for m in range(40):
+        n = 200 if m % 3 else m % 7       # mostly one shape, some others
+        points = [(k * 1_000_000, [0.25 + m + k], [0.1 * k], [1.0 * m], [2.0]) for k in range(n)]
+        # 'ab' gives the same message length as '': told apart by the frame_id bytes.
+        data.append(serialize_message(trajectory(m * 10**9 + 5, points,
+                                                 frame_id='ab' if m % 5 == 0 else '')))
+    data.append(serialize_message(trajectory(7, [(0, [1.0, 2.0], [], [3.0, 4.0], [])] * 4,
+                                             joints=('a', 'piston'))))
+    buf, offsets, lengths = _pack(data)
+    decoded = cdr.joint_trajectory_arrays(buf, offsets, lengths)
+    assert len(decoded) == len(data)
+    for d, got in zip(data, decoded):
+        expected = cdr.decode_joint_trajectory(d)
+        assert (got.stamp_ns, got.frame_id, got.joint_names) == (
+            expected.stamp_ns, expected.frame_id, expected.joint_names)
+        for name in ('times_ns', 'positions', 'velocities', 'accelerations', 'effort'):
+            assert np.array_equal(getattr(got, name), getattr(expected, name), equal_nan=True)
+    with pytest.raises(cdr.CdrError, match='JointTrajectory message 0'):
+        cdr.joint_trajectory_arrays(buf, offsets[:1], lengths[:1] - 30)

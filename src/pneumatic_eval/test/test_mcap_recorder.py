@@ -14,7 +14,7 @@ from pneumatic_eval import msgdefs
 from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile, RecorderError
 from pneumatic_plant import interfaces
 
-from test_cdr import fluid_pressure, joint_state, trajectory
+from test_cdr import fluid_pressure, joint_state, trajectory, wire
 
 SAMPLES = 300
 
@@ -34,10 +34,10 @@ def contract_messages():
         for i, topic in enumerate(('/chamber_1/pressure', '/chamber_2/pressure')):
             out.append((topic, 'sensor_msgs/msg/FluidPressure',
                         serialize_message(fluid_pressure(stamp, 3e5 + 1e3 * i + k)), log, stamp))
+        command = joint_state(stamp, names=('valve',), position=(), velocity=(),
+                              effort=(k * 0.01,))
         out.append(('/valve/command', 'sensor_msgs/msg/JointState',
-                    serialize_message(joint_state(stamp, names=('valve',), position=(),
-                                                  velocity=(), effort=(k * 0.01,))),
-                    log + 50_000, stamp))
+                    wire(command, 'sensor_msgs/msg/JointState'), log + 50_000, stamp))
         if k % 50 == 0:
             points = [(j * 1_000_000, [0.25], [0.0], [0.0], [0.0]) for j in range(200)]
             out.append(('/reference', 'trajectory_msgs/msg/JointTrajectory',

@@ -247,8 +247,9 @@ def step_rates(params, state, u, horizon=0.0):
     port pressure (p_s or p_atm) by |dp_i/dt| * horizon (phi' grows towards r = 1 and is
     largest on the laminar branch), the volume shrunk and the speed raised by what the
     current velocity and acceleration allow. The rate counts as ``settled`` when the
-    chamber stays on the laminar branch (r > laminar ratio) over the whole horizon: its
-    pressure is then within (1 - r_lam) of the port pressure and only stability matters;
+    chamber stays on the laminar branch (r > laminar ratio) over the whole horizon (moved
+    by dp_i/dt * horizon if that leads away from the port): its pressure is then within
+    (1 - r_lam) of the port pressure and only stability matters;
     otherwise as ``transient``, together with the mechanical rate B / M +
     sqrt(gamma (A1^2 p1 / V1 + A2^2 p2 / V2) / M) (viscous friction and pneumatic spring).
     If an end stop can be reached within ``horizon``: ``contact`` = sqrt(K / M) with the
@@ -283,7 +284,8 @@ def step_rates(params, state, u, horizon=0.0):
         crosses = (p - travel <= b * port <= p + travel
                    or p - travel <= port / b <= p + travel)
         chambers.append((rate, abs(dp), crosses))
-        farthest = p - travel if p <= port else p + travel
+        away = dp < 0.0 if p <= port else dp > 0.0     # moving away from the port
+        farthest = p + dp * horizon if away else p
         if _ratio(farthest, port) > r_lam:
             settled = max(settled, rate)
         else:

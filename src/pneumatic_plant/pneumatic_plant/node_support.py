@@ -68,11 +68,67 @@ class ParameterBinding:
         return SetParametersResult(successful=True)
 
 
+EXECUTORS = ('events', 'single_threaded')
+
+
+def make_executor(name):
+    """The executor named by the ``executor`` parameter: ``events`` (rclpy's
+    EventsExecutor, lower latency) or ``single_threaded``."""
+    if name == 'events':
+        from rclpy.experimental.events_executor import EventsExecutor
+        return EventsExecutor()
+    if name == 'single_threaded':
+        return rclpy.executors.SingleThreadedExecutor()
+    raise ConfigError(f'parameter "executor" = {name!r}: must be one of ' + ', '.join(EXECUTORS))
+
+
+def apply_realtime_settings(node, priority, lock_memory):
+    """Opt-in OS settings for a 1 kHz loop, each with a clear warning when refused.
+
+    * always: timer slack 1 us (prctl PR_SET_TIMERSLACK), so sleeps wake on time;
+    * ``priority`` > 0: SCHED_FIFO at that priority (needs CAP_SYS_NICE or rtprio limits);
+    * ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE), no page faults in the loop.
+    """
+    import ctypes
+    import os
+    logger = node.get_logger()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, 1000 ns
+    except (OSError, AttributeError):
+        libc = None
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+            logger.info(f'real-time priority SCHED_FIFO {int(priority)}')
+        except (OSError, AttributeError) as exc:
+            logger.warn(f'realtime_priority {int(priority)} refused by the OS ({exc}); '
+                        'running at normal priority')
+    if lock_memory:
+        if libc is not None and libc.mlockall(3) == 0:  # MCL_CURRENT | MCL_FUTURE
+            logger.info('memory locked (mlockall)')
+        else:
+            err = ctypes.get_errno() if libc is not None else 0
+            logger.warn(f'lock_memory refused by the OS ({os.strerror(err)}); memory not locked')
+
+
+def spin(executor, context):
+    """Serve callbacks until the context shuts down.
+
+    A loop of ``spin_once`` rather than ``executor.spin()``: with rclpy 7.1.6's
+    EventsExecutor, ``spin()`` was seen never to fire timers on this machine, while
+    ``spin_once`` does; for the SingleThreadedExecutor the loop is what ``spin()`` does.
+    """
+    while context.ok():
+        executor.spin_once(timeout_sec=0.5)
+
+
 def run(node_class, args=None, executor_class=None):
     """``main()`` of every node: init, construct, spin until Ctrl-C, clean exit.
 
     A ConfigError at construction (a bad parameter) stops the process with exit code 2 and
-    a one-line message naming the parameter.
+    a one-line message naming the parameter. The executor is the node's ``executor``
+    parameter when it has one; a node with a ``spin(executor)`` method runs its own loop.
     """
     rclpy.init(args=args)
     try:
@@ -82,10 +138,25 @@ def run(node_class, args=None, executor_class=None):
         print(f'[FATAL] {name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = (executor_class or rclpy.executors.SingleThreadedExecutor)()
+    try:
+        if executor_class is not None:
+            executor = executor_class()
+        elif node.has_parameter('executor'):
+            executor = make_executor(node.get_parameter('executor').value)
+        else:
+            executor = rclpy.executors.SingleThreadedExecutor()
+    except ConfigError as exc:
+        print(f'[FATAL] {getattr(node_class, "node_name", node_class.__name__)}: {exc}',
+              file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
     executor.add_node(node)
     try:
-        executor.spin()
+        if hasattr(node, 'spin'):
+            node.spin(executor)
+        else:
+            spin(executor, node.context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

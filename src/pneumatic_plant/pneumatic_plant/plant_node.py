@@ -16,6 +16,7 @@ Clock modes (parameter ``clock_mode``):
   with an error after ``lockstep_timeout`` s).
 """
 import sys
+import time
 from dataclasses import dataclass
 
 from rclpy.node import Node
@@ -27,11 +28,12 @@ from . import diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import ParameterBinding, run
+from .node_support import ParameterBinding, apply_realtime_settings, run, spin
 from .params import ConfigError, require
 from .simulator import Simulator
 
 CLOCK_MODES = ('realtime', 'lockstep')
+REALTIME_LOOPS = ('deadline', 'timer')
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,10 @@ class PlantSettings:
     lockstep_timeout: float
     lockstep_resend_period: float
     lockstep_subscribers: int
+    realtime_loop: str
+    deadline_spin_margin: float
+    realtime_priority: int
+    lock_memory: bool
 
     @classmethod
     def from_parameters(cls, values):
@@ -59,7 +65,11 @@ class PlantSettings:
             diagnostics_period=require(values, 'diagnostics_period'),
             lockstep_timeout=require(values, 'lockstep_timeout'),
             lockstep_resend_period=require(values, 'lockstep_resend_period'),
-            lockstep_subscribers=require(values, 'lockstep_subscribers', int))
+            lockstep_subscribers=require(values, 'lockstep_subscribers', int),
+            realtime_loop=require(values, 'realtime_loop', str),
+            deadline_spin_margin=require(values, 'deadline_spin_margin'),
+            realtime_priority=require(values, 'realtime_priority', int),
+            lock_memory=require(values, 'lock_memory', bool))
         settings.validate()
         return settings
 
@@ -77,6 +87,11 @@ class PlantSettings:
             raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
         if self.lockstep_subscribers < 0:
             raise ConfigError('parameter "lockstep_subscribers" must be >= 0')
+        if self.realtime_loop not in REALTIME_LOOPS:
+            raise ConfigError(f'parameter "realtime_loop" = {self.realtime_loop!r}: must be one '
+                              'of ' + ', '.join(REALTIME_LOOPS))
+        if not 0.0 <= self.deadline_spin_margin < 1.0 / self.rate_hz:
+            raise ConfigError('parameter "deadline_spin_margin" must be in [0, one period)')
 
     @property
     def period_ns(self):
@@ -93,7 +108,8 @@ class PlantNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(self, PlantSettings.from_parameters,
                                          on_change=self._on_settings, read_only=(
-                                             'rate_hz', 'clock_mode'))
+                                             'rate_hz', 'clock_mode', 'realtime_loop',
+                                             'executor'))
         settings = self._binding.value
         self.settings = settings
         self.lockstep = settings.clock_mode == 'lockstep'
@@ -128,7 +144,9 @@ class PlantNode(Node):
         self.missed_periods = 0
         self.resends = 0
         self._answered_stamp = None     # stamp of the latest command received
-        self.periods = PeriodStats()
+        self.periods = PeriodStats()        # realtime: s between ticks
+        self.latencies = PeriodStats()      # realtime: s from publishing sample k to its command
+        self._published_at = {}             # stamp -> monotonic ns when it was published
         self._last_tick_ns = None
         self._warned_timeout = False
 
@@ -140,9 +158,12 @@ class PlantNode(Node):
             self._start_timer = self.create_timer(0.02, self._lockstep_try_start,
                                                   clock=self._wall_clock())
         else:
+            apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory)
             self._t0_ns = self.get_clock().now().nanoseconds
+            self._t0_mono = time.monotonic_ns()
             self._publish_sample(0, self._t0_ns)
-            self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
+            if settings.realtime_loop == 'timer':
+                self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
         self.get_logger().info(
             f'{settings.clock_mode} at {settings.rate_hz:g} Hz; publishing '
             f'{interfaces.STATE_TOPIC}, {", ".join(interfaces.PRESSURE_TOPICS)}')
@@ -177,6 +198,10 @@ class PlantNode(Node):
             pub.publish(pmsg)
         self.sample_index, self.sample_stamp_ns = index, stamp_ns
         self.samples_published += 1
+        if not self.lockstep:
+            self._published_at[stamp_ns] = time.monotonic_ns()
+            if len(self._published_at) > 64:
+                self._published_at.pop(next(iter(self._published_at)))
 
     def _finished(self):
         duration = self.settings.duration
@@ -189,18 +214,42 @@ class PlantNode(Node):
         self.context.try_shutdown()
 
     # -- realtime --------------------------------------------------------------------
+    def spin(self, executor):
+        """The node's loop. Realtime with ``realtime_loop: deadline``: serve callbacks until
+        ``deadline_spin_margin`` before each absolute deadline t0 + k * period (monotonic
+        clock), poll through the margin, then advance; otherwise the executor's own spin."""
+        if self.lockstep or self.settings.realtime_loop != 'deadline':
+            spin(executor, self.context)
+            return
+        period, margin = self.period_ns, int(self.settings.deadline_spin_margin * 1e9)
+        deadline = self._t0_mono + period
+        monotonic_ns = time.monotonic_ns
+        while self.context.ok():
+            remaining = deadline - monotonic_ns()
+            if remaining > margin:
+                executor.spin_once(timeout_sec=(remaining - margin) * 1e-9)
+                continue
+            while monotonic_ns() < deadline:
+                pass
+            self._advance_realtime(monotonic_ns())
+            deadline = self._t0_mono + (self.sample_index + 1) * period
+
     def _realtime_tick(self):
-        now_ns = self.get_clock().now().nanoseconds
+        self._advance_realtime(time.monotonic_ns())
+
+    def _advance_realtime(self, now_mono):
+        """Advance the model to the last period boundary before ``now_mono`` and publish
+        that sample; periods in between are skipped (counted), not published."""
         if self._last_tick_ns is not None:
-            self.periods.add((now_ns - self._last_tick_ns) * 1e-9)
-        self._last_tick_ns = now_ns
-        index = (now_ns - self._t0_ns) // self.period_ns
+            self.periods.add((now_mono - self._last_tick_ns) * 1e-9)
+        self._last_tick_ns = now_mono
+        index = (now_mono - self._t0_mono) // self.period_ns
         if index <= self.sample_index:
             return
         self.missed_periods += index - self.sample_index - 1
         if self._answered_stamp != self.sample_stamp_ns:
             self.late_commands += 1
-        voltage = self._voltage_at(now_ns * 1e-9)
+        voltage = self._voltage_at(now_mono * 1e-9)
         for _ in range(index - self.sample_index):
             self.sim.step(voltage)
         self._publish_sample(index, self._t0_ns + index * self.period_ns)
@@ -256,7 +305,14 @@ class PlantNode(Node):
                 self.unmatched_commands += 1
                 return
         voltage = msg.effort[0] if len(msg.effort) == 1 else float('nan')
-        now_s = (stamp_ns if self.lockstep else self.get_clock().now().nanoseconds) * 1e-9
+        if self.lockstep:
+            now_s = stamp_ns * 1e-9
+        else:
+            now_mono = time.monotonic_ns()
+            now_s = now_mono * 1e-9
+            published = self._published_at.get(stamp_ns)
+            if published is not None:
+                self.latencies.add((now_mono - published) * 1e-9)
         self.guard.offer(voltage, now_s)
         self._answered_stamp = stamp_ns
         self._warned_timeout = False
@@ -275,6 +331,7 @@ class PlantNode(Node):
     def _publish_diagnostics(self):
         counters = self.guard.counters
         stats = self.periods.summary()
+        latency = self.latencies.summary()
         values = {
             'clock_mode': self.settings.clock_mode,
             'rate_hz': self.settings.rate_hz,
@@ -292,6 +349,10 @@ class PlantNode(Node):
             'period_p50_s': stats['p50'],
             'period_p99_s': stats['p99'],
             'period_max_s': stats['max'],
+            'latency_p50_s': latency['p50'],
+            'latency_p99_s': latency['p99'],
+            'latency_max_s': latency['max'],
+            'realtime_loop': self.settings.realtime_loop,
         }
         bad = counters.nonfinite or counters.timeouts or self.missed_periods
         level = diagnostics.WARN if bad else diagnostics.OK

@@ -2,17 +2,18 @@
 
 Each :meth:`Simulator.step` advances exactly one period with the valve voltage held
 (zero-order hold). Inside the period, classic fourth-order Runge-Kutta runs ``n`` equal
-sub-steps, ``n`` chosen at the start of the period by :func:`pneumatic_plant.model.stiffness`
-(the fastest rate of the dynamics that the state can reach within the period) so that
-rate * h <= ``rate_step_limit``: one sub-step while the valve is nearly closed or choked,
-more while a chamber is close to its port pressure (laminar flow) or the piston meets an end
-stop. The choice depends only on the state and the voltage, so a run is bit-for-bit
-repeatable.
+sub-steps, ``n`` chosen at the start of the period by :func:`substeps` from the rates of
+the dynamics the state can reach within the period (:func:`pneumatic_plant.model.step_rates`):
+one sub-step while the valve is nearly closed or choked, more during fast pressure transients,
+while a small chamber sits on the laminar branch of the flow function, or when the piston
+meets an end stop. The choice depends only on the state and the voltage, so a run is
+bit-for-bit repeatable. docs/model.md gives the reasons and the accuracy measured against a
+stiff solver.
 
 The right-hand side integrated here is a locals-only copy of
-:func:`pneumatic_plant.model.derivatives` (and of :func:`~pneumatic_plant.model.stiffness`)
-built once per parameter set, about ten times faster than the readable reference; the tests
-check that both give the same numbers to 1e-12.
+:func:`pneumatic_plant.model.derivatives` (and of :func:`substeps`) built once per parameter
+set, several times faster than the readable reference; the tests check that both give the
+same numbers to 1e-12.
 """
 import math
 
@@ -42,7 +43,8 @@ class Simulator:
     :param params: :class:`pneumatic_plant.model.AxisParameters`; assigning a new set to
         ``params`` later takes effect at the next step (the state is kept).
     :param period: sample period in s (1e-3 for 1 kHz).
-    :param rate_step_limit: largest stiffness * sub-step accepted (RK4 is stable to 2.78).
+    :param rate_step_limit: z of :func:`substeps`, which scales all its limits: about
+        1 / z times the default sub-steps (z <= 2.5; smaller is more accurate).
     :param max_substeps: cap on sub-steps in one period.
     """
 
@@ -68,8 +70,8 @@ class Simulator:
     @params.setter
     def params(self, params):
         self._params = params
-        self._advance = _make_advance(params, self.period, self.rate_step_limit,
-                                      self.max_substeps)
+        self._advance, self._derivatives = _make_advance(
+            params, self.period, self.rate_step_limit, self.max_substeps)
 
     def reset(self, state=None):
         """Back to the initial state of the parameters (or ``state``), at time 0."""
@@ -93,10 +95,18 @@ class Simulator:
 
         Returns the new state (y m, dy m/s, p1 Pa, p2 Pa).
         """
+        voltage = float(voltage)  # a numpy scalar would slow every operation below
+        if not math.isfinite(voltage):
+            raise ValueError(f'valve voltage must be finite, got {voltage!r}')
         u = model.voltage_to_conductance(self._params, self.clamp_voltage(voltage))
         self.state, self.last_substeps = self._advance(self.state, u)
         self.steps += 1
         return self.state
+
+    def derivatives(self, state, u):
+        """dx/dt at ``state`` for the paper's u (m^3/(s Pa)) as this simulator computes it:
+        the fast copy of :func:`pneumatic_plant.model.derivatives`."""
+        return self._derivatives(state, u)
 
     def net_force(self):
         """Net pneumatic force (N) on the piston in the current state."""
@@ -140,7 +150,8 @@ def substeps(params, state, u, period, rate_step_limit=RATE_STEP_LIMIT,
 
 
 def _make_advance(params, period, rate_step_limit, max_substeps):
-    """``advance(state, u) -> (state, n)``: one period of RK4 with n = :func:`substeps`.
+    """``(advance, derivatives)``: ``advance(state, u) -> (state, n)`` is one period of RK4
+    with n = :func:`substeps`; ``derivatives(state, u)`` is dx/dt.
 
     Every parameter is copied into a local of the closure once, here; ``rhs`` repeats
     :func:`model.derivatives` and the rule repeats :func:`substeps` term by term (same
@@ -260,15 +271,23 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
     def chamber_rate(p, dp, port, area, volume, floor, flow, reach, speed):
         """(rate, settled, n) of one chamber: model.step_rates, and the sub-steps its
         pressure-error and choke-crossing limits ask for."""
-        travel = dp * t if dp >= 0.0 else -dp * t
         if port >= p:
-            near, far = p + travel, p - travel
-            r = near / port if near < port else 1.0
+            far = p + dp * t if dp < 0.0 else p
             settled = far / port > r_lam
         else:
-            near, far = p - travel, p + travel
-            r = port / near if near > port else 1.0
+            far = p + dp * t if dp > 0.0 else p
             settled = port / far > r_lam
+        if dp < 0.0:
+            dp = -dp
+        travel = dp * t
+        if port >= p:
+            near = p + travel
+            r = near / port if near < port else 1.0
+            low, high = p - travel, near
+        else:
+            near = p - travel
+            r = port / near if near > port else 1.0
+            low, high = near, p + travel
         if r <= b:
             slope = 0.0
         elif r <= r_lam:
@@ -281,10 +300,9 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
             smallest = floor
         rate = gamma / smallest * (flow * (1.0 + slope) + area * speed)
         # sub-steps for the error bound, and for crossing b if that is in reach
-        n = ceil(rate * per_error * sqrt(sqrt(travel / t)))
-        if (far <= b * port <= near or near <= b * port <= far
-                or far <= port * inv_b <= near or near <= port * inv_b <= far):
-            m = ceil(travel / t * per_choke)
+        n = ceil(rate * per_error * sqrt(sqrt(dp)))
+        if low <= b * port <= high or low <= port * inv_b <= high:
+            m = ceil(dp * per_choke)
             if m > n:
                 n = m
         return rate, settled, n
@@ -361,4 +379,10 @@ def _make_advance(params, period, rate_step_limit, max_substeps):
             p2 += sixth * (d4 + 2.0 * e4 + 2.0 * f4 + g4)
         return (y, v, p1, p2), n
 
-    return advance
+    def derivatives(state, u):
+        y, v, p1, p2 = state
+        if u >= 0.0:
+            return rhs(y, v, p1, p2, u * rho0, p_s, p_atm)
+        return rhs(y, v, p1, p2, -u * rho0, p_atm, p_s)
+
+    return advance, derivatives

@@ -1,0 +1,327 @@
+"""evaluator_node: records every contract topic into an MCAP bag and reports I(e, u).
+
+Subscribes (raw: the callbacks get the serialized bytes) to ``state``, both chamber
+pressures, ``valve/command``, ``reference``, ``/clock`` and ``/diagnostics`` with the
+recorder's QoS (reliable, depth 1000), and writes each message's bytes unchanged into a bag
+directory (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = this node's clock
+(simulated time with ``use_sim_time:=true``), publish time = the header stamp in the bytes.
+A topic's channel is created at its first message, with the QoS its publishers offer.
+
+The samples are also decoded (:mod:`pneumatic_eval.cdr`) into a
+:class:`pneumatic_eval.trial.TrialBuilder`, and every ``metrics_period`` s (wall clock) the
+trial so far is evaluated with the same function ``analyze`` uses offline and published on
+``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
+they use at most a tenth of the time.
+
+The trial ends when ``duration`` s of sample time have been recorded (and the pressures and
+commands have caught up, or ``end_timeout`` s of wall time passed), or on SIGINT/SIGTERM:
+the node then writes ``report.json`` (the final metrics, computed from exactly what the bag
+holds) into the bag directory, closes the bag (summary, metadata.yaml) and exits 0.
+"""
+import datetime
+import json
+import sys
+import time
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import FluidPressure, JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant.model import AxisParameters
+from pneumatic_plant.node_support import ParameterBinding, run
+from pneumatic_plant.params import ConfigError, require
+
+from . import cdr, trial
+from .mcap_recorder import COMPRESSIONS, BagRecorder, QosProfile, RecorderError
+
+#: role -> (topic, message class, the contract's offered QoS when no publisher is known).
+STREAMS = {
+    'state': (interfaces.STATE_TOPIC, JointState, interfaces.sample_publisher_qos),
+    'pressure_1': (interfaces.PRESSURE_TOPICS[0], FluidPressure, interfaces.sample_publisher_qos),
+    'pressure_2': (interfaces.PRESSURE_TOPICS[1], FluidPressure, interfaces.sample_publisher_qos),
+    'command': (interfaces.COMMAND_TOPIC, JointState, interfaces.sample_publisher_qos),
+    'reference': (interfaces.REFERENCE_TOPIC, JointTrajectory, interfaces.reference_qos),
+    'clock': (interfaces.CLOCK_TOPIC, ClockMsg, interfaces.clock_publisher_qos),
+    'diagnostics': (interfaces.DIAGNOSTICS_TOPIC, DiagnosticArray,
+                    lambda: interfaces.control_subscriber_qos(depth=10)),
+}
+REPORT_NAME = 'report.json'
+EVALUATION_SHARE = 0.1          # largest fraction of wall time spent evaluating
+
+
+@dataclass(frozen=True)
+class EvaluatorSettings:
+    """The evaluator's parameters (config/nodes.yaml ``evaluator_node``, config/axis.yaml)."""
+
+    axis: AxisParameters
+    output: str
+    duration: float
+    compression: str
+    chunk_size: int
+    metrics_period: float
+    steady_state_after: float
+    end_timeout: float
+
+    @classmethod
+    def from_parameters(cls, values):
+        settings = cls(axis=AxisParameters.from_parameters(values),
+                       output=require(values, 'output', str),
+                       duration=require(values, 'duration'),
+                       compression=require(values, 'compression', str),
+                       chunk_size=require(values, 'chunk_size', int),
+                       metrics_period=require(values, 'metrics_period'),
+                       steady_state_after=require(values, 'steady_state_after'),
+                       end_timeout=require(values, 'end_timeout'))
+        settings.validate()
+        return settings
+
+    def validate(self):
+        if self.compression not in COMPRESSIONS:
+            raise ConfigError(f'parameter "compression" = {self.compression!r}: must be one of '
+                              + ', '.join(COMPRESSIONS))
+        if self.chunk_size <= 0:
+            raise ConfigError(f'parameter "chunk_size" = {self.chunk_size!r}: must be > 0 bytes')
+        if not self.duration >= 0.0:
+            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
+        for name in ('metrics_period', 'end_timeout'):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be > 0 s')
+        if not self.steady_state_after >= 0.0:
+            raise ConfigError(f'parameter "steady_state_after" = {self.steady_state_after!r}: '
+                              'must be >= 0 s')
+
+
+def default_output():
+    """runs/<date>_<time> under the current directory (a suffix if it exists)."""
+    base = Path('runs') / datetime.datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
+    path, n = base, 1
+    while path.exists():
+        path, n = base.with_name(f'{base.name}_{n}'), n + 1
+    return path
+
+
+class EvaluatorNode(Node):
+    """Records the contract topics and evaluates the trial; see the module docstring."""
+
+    node_name = 'evaluator_node'
+
+    def __init__(self):
+        super().__init__(self.node_name)
+        self.exit_code = 0
+        self._binding = ParameterBinding(
+            self, EvaluatorSettings.from_parameters, on_change=self._on_settings,
+            read_only=('output', 'duration', 'compression', 'chunk_size'))
+        self.settings = self._binding.value
+        output = Path(self.settings.output) if self.settings.output else default_output()
+        try:
+            self.recorder = BagRecorder(output, self.settings.compression,
+                                        self.settings.chunk_size, custom_data={
+                                            'recorded_by': self.get_fully_qualified_name(),
+                                            'valve.conductance_max':
+                                                repr(self.settings.axis.conductance_max),
+                                            'valve.voltage_max':
+                                                repr(self.settings.axis.voltage_max)})
+        except RecorderError as exc:
+            raise ConfigError(f'parameter "output" = {str(output)!r}: {exc}') from None
+        self.builder = trial.TrialBuilder()
+        self.undecodable = 0
+        self.end_reason = 'stopped'
+        self._channels = {}
+        self._first_stamp = None
+        self._last_stamp = {role: None for role in STREAMS}
+        self._end_stamp = None
+        self._ending_since = None
+        self._finished = False
+        self._closed = False
+        self._next_evaluation = 0.0
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        qos = interfaces.recorder_subscriber_qos()
+        self._topics = {}
+        for role, (topic, msg_type, _) in STREAMS.items():
+            sub = self.create_subscription(msg_type, topic, partial(self._on_message, role),
+                                           qos, raw=True)
+            self._topics[role] = sub.topic_name
+        self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
+        self.create_timer(0.05, self._check_end, clock=self._wall)
+        self.get_logger().info(f'recording into {self.recorder.directory}'
+                               + (f' for {self.settings.duration:g} s of sample time'
+                                  if self.settings.duration else ' until stopped'))
+
+    def _on_settings(self, settings):
+        self.settings = settings
+
+    # -- recording -------------------------------------------------------------------
+    def _channel(self, role):
+        if role not in self._channels:
+            topic = self._topics[role]
+            offered = [QosProfile.from_rclpy(info.qos_profile)
+                       for info in self.get_publishers_info_by_topic(topic)]
+            self._channels[role] = self.recorder.add_topic(
+                topic, interfaces.TOPIC_TYPES[STREAMS[role][0]],
+                offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
+        return self._channels[role]
+
+    def _on_message(self, role, data):
+        if self._finished:
+            return
+        log_ns = self.get_clock().now().nanoseconds
+        try:
+            stamp = (cdr.decode_clock(data) if role == 'clock'
+                     else cdr.header_stamp_ns(data))
+        except cdr.CdrError:
+            stamp = None
+        try:
+            self.recorder.write(self._channel(role), data, log_ns,
+                                None if role == 'clock' else stamp)
+        except (OSError, RecorderError) as exc:
+            self.get_logger().error(f'cannot write to the bag: {exc}; stopping')
+            self.exit_code = 1
+            self._finish('write error')
+            return
+        if stamp is None:
+            self.undecodable += 1
+            return
+        if role in ('clock', 'diagnostics'):
+            return
+        try:
+            self._collect(role, data, log_ns, stamp)
+        except cdr.CdrError:
+            self.undecodable += 1
+
+    def _collect(self, role, data, log_ns, stamp):
+        if role == 'reference':
+            msg = cdr.decode_joint_trajectory(data)
+            if interfaces.JOINT_NAME in msg.joint_names:
+                self.builder.add_reference(trial.ReferenceSegment(
+                    log_ns, *msg.joint(interfaces.JOINT_NAME)))
+            return
+        if role in ('pressure_1', 'pressure_2'):
+            value = cdr.decode_fluid_pressure(data).fluid_pressure
+        elif role == 'state':
+            value = cdr.decode_joint_state(data).value('position', interfaces.JOINT_NAME)
+        else:
+            value = cdr.decode_joint_state(data).value('effort', interfaces.VALVE_NAME)
+        self.builder.add(role, log_ns, stamp, value)
+        self._last_stamp[role] = stamp
+        if role == 'state':
+            self._on_state_stamp(stamp)
+
+    # -- end of the trial ------------------------------------------------------------
+    def _on_state_stamp(self, stamp):
+        if self._first_stamp is None:
+            self._first_stamp = stamp
+            if self.settings.duration > 0.0:
+                self._end_stamp = stamp + round(self.settings.duration * 1e9)
+        if self._end_stamp is not None and stamp >= self._end_stamp and self._ending_since is None:
+            self._ending_since = time.monotonic()
+            self._check_end()
+
+    def _check_end(self):
+        if self._ending_since is None or self._finished:
+            return
+        waiting = [role for role in ('pressure_1', 'pressure_2', 'command')
+                   if self._last_stamp[role] is not None
+                   and self._last_stamp[role] < self._end_stamp]
+        if not waiting:
+            self._finish('duration reached')
+        elif time.monotonic() - self._ending_since > self.settings.end_timeout:
+            self.get_logger().warn(f'{", ".join(waiting)} did not reach the end of the trial '
+                                   f'within {self.settings.end_timeout:g} s')
+            self._finish('duration reached')
+
+    def _finish(self, reason):
+        """Stop recording and leave spin; shutdown() writes the report and closes."""
+        if self._finished:
+            return
+        self._finished = True
+        self.end_reason = reason
+        self.get_logger().info(f'{reason}: closing the bag')
+        self.context.try_shutdown()
+
+    # -- metrics ---------------------------------------------------------------------
+    def evaluate(self):
+        return trial.evaluate(self.builder.trial(), self.settings.axis.conductance_max,
+                              self.settings.axis.voltage_max, self.settings.steady_state_after,
+                              buffer=self.builder.buffer)
+
+    def _on_metrics_timer(self):
+        now = time.monotonic()
+        if self._finished or now < self._next_evaluation or not self.builder.count('state'):
+            return
+        started = time.perf_counter()
+        evaluation = self.evaluate()
+        spent = time.perf_counter() - started
+        self._next_evaluation = now + spent / EVALUATION_SHARE
+        self._publish_metrics(evaluation.metrics)
+
+    def _publish_metrics(self, m):
+        values = {'I(e,u)': m.index, 'rms_error_m': m.rms_error_m,
+                  'max_abs_error_m': m.max_abs_error_m,
+                  'steady_max_abs_error_m': m.steady_max_abs_error_m,
+                  'rms_voltage_v': m.rms_voltage_v, 'samples': m.samples,
+                  'duration_s': m.duration_s, 'unmatched_command': m.unmatched_command,
+                  'uncovered_reference': m.uncovered_reference,
+                  'non_finite_position': m.non_finite_position,
+                  'recorded_messages': self.recorder.message_count,
+                  'undecodable_messages': self.undecodable, 'bag': str(self.recorder.directory)}
+        values.update({f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())})
+        problems = m.non_finite_position or m.non_finite_voltage or self.undecodable
+        self.diag_pub.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f'{self.get_name()}: metrics',
+                               diagnostics.WARN if problems else diagnostics.OK,
+                               'NaN/inf or undecodable samples' if problems else 'recording',
+                               values)))
+
+    def report(self, evaluation):
+        """The final report: metrics, counts and settings (written as report.json)."""
+        return {
+            'bag': str(self.recorder.directory),
+            'end_reason': self.end_reason,
+            'metrics': evaluation.metrics.as_dict(),
+            'recorded_messages': self.recorder.counts(),
+            'duplicate_samples': evaluation.duplicate_samples,
+            'undecodable_messages': self.undecodable,
+            'rejected_references': self.builder.rejected_references,
+            'conductance_max': self.settings.axis.conductance_max,
+            'voltage_max': self.settings.axis.voltage_max,
+            'topics': self._topics,
+        }
+
+    def shutdown(self):
+        """Write report.json and close the bag (called once spin has ended)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._finished = True
+        try:
+            evaluation = self.evaluate()
+            report = self.report(evaluation)
+            if self.context.ok():
+                self._publish_metrics(evaluation.metrics)
+            path = self.recorder.directory / REPORT_NAME
+            path.with_suffix('.tmp').write_text(json.dumps(report, indent=2) + '\n')
+            path.with_suffix('.tmp').replace(path)
+        finally:
+            self.recorder.close()
+        m = evaluation.metrics
+        self.get_logger().info(
+            f'{self.recorder.message_count} messages in {self.recorder.directory}; '
+            f'I(e,u) = {m.index:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
+            f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+
+
+def main(args=None):
+    return run(EvaluatorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""The parameter files and their validation: load_parameters and AxisParameters."""
+import math
+from dataclasses import fields, replace
+
+import pytest
+
+from pneumatic_plant.model import PARAMETER_NAMES, AxisParameters
+from pneumatic_plant.params import ConfigError, load_parameters, read_file, require
+
+
+@pytest.fixture(scope='module')
+def axis():
+    return AxisParameters.from_parameters(load_parameters('plant_node'))
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_load_parameters_merges_wildcard_and_node_sections_and_flattens(tmp_path):
+    first = write(tmp_path, 'a.yaml', '''
+/**:
+  ros__parameters:
+    model: {mass: 1.0, stroke: 0.5}
+    valve:
+      limits: {voltage_max: 10.0}
+plant_node:
+  ros__parameters:
+    model: {mass: 2.0}
+    rate_hz: 1000.0
+other_node:
+  ros__parameters:
+    model: {mass: 9.0}
+''')
+    second = write(tmp_path, 'b.yaml', '''
+/plant_node:
+  ros__parameters:
+    model: {stroke: 0.7}
+''')
+    values = load_parameters('plant_node', [first, second])
+    assert values == {'model.mass': 2.0, 'model.stroke': 0.7,
+                      'valve.limits.voltage_max': 10.0, 'rate_hz': 1000.0}
+    # a node without a section of its own gets the wildcard values only
+    assert load_parameters('unknown_node', [first]) == {
+        'model.mass': 1.0, 'model.stroke': 0.5, 'valve.limits.voltage_max': 10.0}
+
+
+def test_malformed_parameter_files_name_the_file(tmp_path):
+    bad_yaml = write(tmp_path, 'bad.yaml', 'model: [unclosed\n')
+    with pytest.raises(ConfigError, match='bad.yaml is not valid YAML'):
+        read_file(bad_yaml)
+    no_params = write(tmp_path, 'flat.yaml', 'plant_node:\n  model: {mass: 1.0}\n')
+    with pytest.raises(ConfigError, match='node "plant_node" has no ros__parameters'):
+        read_file(no_params)
+    with pytest.raises(ConfigError, match='cannot read parameter file'):
+        read_file(tmp_path / 'missing.yaml')
+
+
+def test_require_names_a_missing_or_ill_typed_parameter():
+    with pytest.raises(ConfigError, match='"model.mass" is not set'):
+        require({}, 'model.mass')
+    with pytest.raises(ConfigError, match='"model.mass" = \'heavy\' is not a float'):
+        require({'model.mass': 'heavy'}, 'model.mass')
+    with pytest.raises(ConfigError, match='"model.mass" = True is not a float'):
+        require({'model.mass': True}, 'model.mass')
+
+
+def test_axis_yaml_holds_every_physical_parameter_with_the_papers_values(axis):
+    values = load_parameters('plant_node')
+    for field in fields(AxisParameters):
+        assert PARAMETER_NAMES[field.name] in values, PARAMETER_NAMES[field.name]
+    # section II of the paper
+    assert (axis.piston_area_1, axis.piston_area_2) == (4.9087e-4, 4.9087e-4)
+    assert (axis.mass, axis.atmospheric_pressure, axis.viscous_friction) == (5.8, 1e5, 240.0)
+    assert (axis.adiabatic_index, axis.stroke, axis.gas_constant) == (1.4, 0.6, 287.05)
+    assert (axis.dead_volume_1, axis.dead_volume_2) == (1.5e-5, 1.5e-5)
+    assert (axis.temperature, axis.air_density) == (293.15, 1.204)
+    assert axis.critical_pressure_ratio == 0.582
+    # nonlinear friction is off by default (the paper's F_FRNL "not considered")
+    assert axis.coulomb_friction == 0.0 and axis.stribeck_friction == 0.0
+
+
+def test_every_node_gets_the_same_physics():
+    assert (AxisParameters.from_parameters(load_parameters('plant_node'))
+            == AxisParameters.from_parameters(load_parameters('smc_node')))
+
+
+@pytest.mark.parametrize('field, value, message', [
+    ('mass', -5.8, '"model.mass" = -5.8: must be > 0'),
+    ('mass', 0.0, '"model.mass" = 0.0: must be > 0'),
+    ('stroke', -0.6, '"model.stroke"'),
+    ('dead_volume_2', 0.0, '"model.dead_volume_2"'),
+    ('viscous_friction', -1.0, '"model.viscous_friction" = -1.0: must be >= 0'),
+    ('supply_pressure', 1e5, '"model.supply_pressure" = 100000.0: must exceed'),
+    ('supply_pressure', 0.5e5, '"model.supply_pressure"'),
+    ('critical_pressure_ratio', 1.2, '"model.critical_pressure_ratio"'),
+    ('laminar_pressure_ratio', 0.5, '"model.laminar_pressure_ratio"'),
+    ('adiabatic_index', 0.9, '"model.adiabatic_index"'),
+    ('piston_area_2', 1e-3, '"model.piston_area_2"'),
+    ('initial_position', 0.7, '"model.initial_position"'),
+    ('initial_pressure_1', 7e5, '"model.initial_pressure_1"'),
+    ('temperature', math.nan, '"model.temperature" = nan: must be finite'),
+    ('conductance_max', -1e-7, '"valve.conductance_max"'),
+    ('voltage_max', 0.0, '"valve.voltage_max"'),
+])
+def test_validate_names_the_bad_parameter(axis, field, value, message):
+    with pytest.raises(ConfigError) as error:
+        replace(axis, **{field: value}).validate()
+    assert message in str(error.value)
+
+
+def test_from_parameters_validates_and_names_missing_values():
+    values = load_parameters('plant_node')
+    with pytest.raises(ConfigError, match='"model.mass" = -1.0: must be > 0'):
+        AxisParameters.from_parameters(dict(values, **{'model.mass': -1.0}))
+    del values['valve.conductance_max']
+    with pytest.raises(ConfigError, match='"valve.conductance_max" is not set'):
+        AxisParameters.from_parameters(values)
