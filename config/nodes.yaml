@@ -10,7 +10,8 @@ plant_node:
     diagnostics_period: 0.5      # s (wall clock) between /diagnostics messages
     lockstep_timeout: 10.0       # s (wall clock) to wait for the command answering a sample
     lockstep_resend_period: 0.1  # s (wall clock) between re-sends of an unanswered sample
-    lockstep_subscribers: 1      # in lockstep, wait until this many nodes subscribe to state
+    lockstep_subscribers: 1      # lockstep: start when this many nodes subscribe to each sample topic
+                                 # (and, if > 0, a node publishes valve/command)
     realtime_loop: deadline      # deadline: sleep to absolute deadlines + short final spin | timer: rclpy timer
     deadline_spin_margin: 1.0e-4 # s before each deadline spent polling instead of sleeping
 

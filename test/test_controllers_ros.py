@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import interfaces
@@ -23,6 +23,7 @@ from pneumatic_controllers.trajectory import ReferenceBuffer
 pytestmark = pytest.mark.ros
 
 MS = 1_000_000
+NODE_ARGS = ('-p', 'executor:=single_threaded')
 LAWS = {'pid_node': pid, 'fl_node': feedback_linearization, 'smc_node': sliding_mode}
 PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
 
@@ -32,7 +33,7 @@ class LoopRecorder:
 
     def __init__(self, ros):
         self.ros = ros
-        self.commands, self.positions = {}, {}
+        self.commands, self.positions, self.pressures = {}, {}, ({}, {})
         self.command_count = 0
         self.reference = ReferenceBuffer()
         self.diagnostics = {}
@@ -41,6 +42,10 @@ class LoopRecorder:
         self._subscriptions = [
             node.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command, qos),
             node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state, qos),
+            *(node.create_subscription(
+                FluidPressure, topic, lambda msg, store=store: store.__setitem__(
+                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure), qos)
+              for topic, store in zip(interfaces.PRESSURE_TOPICS, self.pressures)),
             node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
                                      self._on_reference, interfaces.reference_qos()),
             node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
@@ -77,16 +82,16 @@ def run_lockstep(ros, launch, law, duration):
     recorder = LoopRecorder(ros)
     node = ros.node
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
-                       '-p', 'use_sim_time:=true')
-    controller = launch('pneumatic_controllers', law)
+                       '-p', 'use_sim_time:=true', *NODE_ARGS)
+    controller = launch('pneumatic_controllers', law, '--ros-args', *NODE_ARGS)
     discovered = ros.spin_until(
         lambda: node.count_publishers(interfaces.COMMAND_TOPIC) >= 1
         and node.count_publishers(interfaces.REFERENCE_TOPIC) >= 1
-        and node.count_subscribers(interfaces.STATE_TOPIC) >= 1, timeout=60)
+        and node.count_subscribers(interfaces.STATE_TOPIC) >= 2, timeout=60)  # ours + its
     assert discovered, reference.output() + controller.output()
-    # The plant starts once the controller and this recorder subscribe to its state.
+    # The plant starts once the controller and this recorder subscribe to its samples.
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
-                   '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}')
+                   '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}', *NODE_ARGS)
     steps = round(duration * 1000)
     done = ros.spin_until(lambda: all(k * MS in recorder.commands for k in range(steps))
                           and plant.process.poll() is not None, timeout=30 + 20 * duration)

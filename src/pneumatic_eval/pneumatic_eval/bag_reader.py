@@ -54,6 +54,10 @@ class BagError(Exception):
     """A bag is missing, not MCAP, empty, damaged or does not hold the expected topics."""
 
 
+#: What parsing garbage raises (a record length or offset pointing anywhere).
+_DAMAGE = (struct.error, IndexError, ValueError, OverflowError, UnicodeDecodeError, KeyError)
+
+
 @dataclass(frozen=True)
 class Topics:
     """The topic names to read; relative names are resolved in the axis' namespace."""
@@ -576,7 +580,10 @@ def read_bag(path, topics=Topics(), namespace=None):
     collector, counts_by_topic = _Collector(), {}
     resolved, truncated, problems = {}, False, []
     for file in files:
-        mcap = _McapFile(file)
+        try:
+            mcap = _McapFile(file)
+        except _DAMAGE as exc:
+            raise BagError(f'{file}: damaged MCAP data ({type(exc).__name__}: {exc})') from None
         try:
             counts = {}
             resolved, namespace = _read_file(mcap, topics, namespace, collector, counts)
@@ -586,6 +593,8 @@ def read_bag(path, topics=Topics(), namespace=None):
             if mcap.truncated:
                 truncated = True
                 problems.append(f'{file.name}: {mcap.problem}')
+        except _DAMAGE as exc:
+            raise BagError(f'{file}: damaged MCAP data ({type(exc).__name__}: {exc})') from None
         finally:
             mcap.close()
     trial = collector.trial()

@@ -20,6 +20,7 @@ holds) into the bag directory, closes the bag (summary, metadata.yaml) and exits
 """
 import datetime
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -263,7 +264,7 @@ class EvaluatorNode(Node):
         self._publish_metrics(evaluation.metrics)
 
     def _publish_metrics(self, m):
-        values = {'I(e,u)': m.index, 'rms_error_m': m.rms_error_m,
+        values = {'I(e,u)': m.I_eu, 'rms_error_m': m.rms_error_m,
                   'max_abs_error_m': m.max_abs_error_m,
                   'steady_max_abs_error_m': m.steady_max_abs_error_m,
                   'rms_voltage_v': m.rms_voltage_v, 'samples': m.samples,
@@ -308,15 +309,27 @@ class EvaluatorNode(Node):
             if self.context.ok():
                 self._publish_metrics(evaluation.metrics)
             path = self.recorder.directory / REPORT_NAME
-            path.with_suffix('.tmp').write_text(json.dumps(report, indent=2) + '\n')
+            path.with_suffix('.tmp').write_text(json.dumps(_finite(report), indent=2) + '\n')
             path.with_suffix('.tmp').replace(path)
         finally:
             self.recorder.close()
         m = evaluation.metrics
-        self.get_logger().info(
-            f'{self.recorder.message_count} messages in {self.recorder.directory}; '
-            f'I(e,u) = {m.index:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
-            f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+        summary = (f'{self.recorder.message_count} messages in {self.recorder.directory}; '
+                   f'I(e,u) = {m.I_eu:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
+                   f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+        if self.context.ok():
+            self.get_logger().info(summary)
+        else:       # after Ctrl-C the ROS logger can no longer publish
+            print(f'[INFO] [{self.get_name()}]: {summary}', flush=True)
+
+
+def _finite(value):
+    """``value`` with NaN/inf floats as None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def main(args=None):

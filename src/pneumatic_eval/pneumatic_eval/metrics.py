@@ -28,7 +28,7 @@ STEADY_STATE_AFTER = 1.0
 class TrialMetrics:
     """Metrics of one trial; NaN where a metric has no valid data."""
 
-    index: float                   # I(e, u), e in m, u in m^3/(s Pa)
+    I_eu: float                    # I(e, u), e in m, u in m^3/(s Pa)
     rms_error_m: float
     max_abs_error_m: float
     steady_max_abs_error_m: float  # max |e| from steady_state_after on
@@ -118,7 +118,7 @@ def trial_metrics(stamps_ns, y, y_d, voltage, conductance_max, voltage_max,
         duration, index = 0.0, float('nan')
     steady = e_valid & (t_s >= steady_state_after)
     return TrialMetrics(
-        index=index,
+        I_eu=index,
         rms_error_m=_rms(t_s, e, e_valid),
         max_abs_error_m=_max_abs(e, e_valid),
         steady_max_abs_error_m=_max_abs(e, steady),
@@ -139,7 +139,7 @@ def running_index(stamps_ns, y, y_d, voltage, conductance_max, voltage_max):
     """I(e, u) over [0, t] as a function of t (the paper's Figs. 6, 11 and 16).
 
     :returns: (t_s from the first sample, I at each sample; NaN until an interval counts).
-        The last value equals :func:`trial_metrics`' index (to rounding).
+        The last value equals :func:`trial_metrics`' I_eu (to rounding).
     """
     t_s, e, u, _ = _prepare(stamps_ns, y, y_d, voltage, conductance_max, voltage_max)
     if t_s.size < 2:

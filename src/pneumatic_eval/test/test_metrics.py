@@ -20,7 +20,7 @@ def test_hand_computed_trial():
     m = metrics.trial_metrics(STAMPS, Y, Y_D, VOLTS, C_MAX, V_MAX)
     # e^2 + u^2 at the samples: 1e-4 + 1e-16, 4e-4 + 1e-16, 0, 1e-4 + 4e-16.
     # Trapezoids: [0,1] 2.5e-4 + 1e-16, [1,2] 2e-4 + 5e-17, [2,4] 1e-4 + 4e-16; T = 4 s.
-    assert m.index == pytest.approx(math.sqrt((5.5e-4 + 5.5e-16) / 4), rel=1e-12)
+    assert m.I_eu == pytest.approx(math.sqrt((5.5e-4 + 5.5e-16) / 4), rel=1e-12)
     assert m.rms_error_m == pytest.approx(math.sqrt(5.5e-4 / 4), rel=1e-12)
     assert m.max_abs_error_m == 0.02
     assert m.steady_max_abs_error_m == 0.02          # samples from t = 1 s on
@@ -40,14 +40,14 @@ def test_index_squared_is_the_sum_of_the_mean_squares():
     y, volts = rng.normal(0, 1e-3, 1000), rng.normal(0, 3, 1000)
     m = metrics.trial_metrics(stamps, y, np.zeros(1000), volts, C_MAX, V_MAX)
     rms_u = C_MAX * m.rms_voltage_v / V_MAX
-    assert m.index ** 2 == pytest.approx(m.rms_error_m ** 2 + rms_u ** 2, rel=1e-12)
+    assert m.I_eu ** 2 == pytest.approx(m.rms_error_m ** 2 + rms_u ** 2, rel=1e-12)
 
 
 def test_a_gap_drops_its_intervals():
     volts = VOLTS.copy()
     volts[2] = np.nan                                # no command answered the sample at 2 s
     m = metrics.trial_metrics(STAMPS, Y, Y_D, volts, C_MAX, V_MAX)
-    assert m.index == pytest.approx(math.sqrt(2.5e-4 + 1e-16), rel=1e-12)   # [0, 1] only
+    assert m.I_eu == pytest.approx(math.sqrt(2.5e-4 + 1e-16), rel=1e-12)   # [0, 1] only
     assert m.duration_s == 1.0
     assert m.unmatched_command == 1 and m.used_samples == 3
     assert m.rms_error_m == pytest.approx(math.sqrt(5.5e-4 / 4), rel=1e-12)  # e is complete
@@ -65,7 +65,7 @@ def test_non_finite_samples_are_counted_and_excluded():
     m = metrics.trial_metrics(STAMPS, y, y_d, volts, C_MAX, V_MAX, command_matched=matched)
     assert (m.non_finite_position, m.non_finite_voltage, m.uncovered_reference,
             m.unmatched_command) == (1, 1, 1, 0)
-    assert math.isnan(m.index) and m.duration_s == 0.0
+    assert math.isnan(m.I_eu) and m.duration_s == 0.0
     assert m.max_abs_error_m == 0.01                 # samples at 2 and 4 s
     assert m.rms_error_m == pytest.approx(math.sqrt(1e-4 / 2))              # [2, 4]
 
@@ -76,7 +76,7 @@ def test_running_index_ends_at_the_index():
     assert math.isnan(running[0])
     assert running[1] == pytest.approx(math.sqrt(2.5e-4 + 1e-16), rel=1e-12)
     assert running[-1] == pytest.approx(metrics.trial_metrics(
-        STAMPS, Y, Y_D, VOLTS, C_MAX, V_MAX).index, rel=1e-12)
+        STAMPS, Y, Y_D, VOLTS, C_MAX, V_MAX).I_eu, rel=1e-12)
 
 
 def test_bad_input_is_refused():
@@ -85,7 +85,7 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match='same length'):
         metrics.trial_metrics(STAMPS, Y[:3], Y_D, VOLTS, C_MAX, V_MAX)
     empty = metrics.trial_metrics([], [], [], [], C_MAX, V_MAX)
-    assert empty.samples == 0 and math.isnan(empty.index)
+    assert empty.samples == 0 and math.isnan(empty.I_eu)
 
 
 def test_duplicates_and_matching_keep_the_first_received():

@@ -6,13 +6,15 @@ the paper's control signal ``u`` (an effective sonic conductance, m^3/(s Pa)) by
 ``u = C_max * V / voltage_max`` (:func:`voltage_to_conductance`).
 
     dy/dt  = dy                                                              (2)
-    d2y/dt2 = (A1 p1 - A2 p2 - (A1 - A2) p_atm - F_fric(dy) - F_stop(y, dy)) / M   (3)
+    d2y/dt2 = (A1 p1 - A2 p2 - (A1 - A2) p_atm - F_fric(dy) + F_stop(y, dy)) / M   (3)
     dp1/dt = gamma / (V10 + A1 y)       * (R T m1 - A1 dy p1)                (4)
     dp2/dt = gamma / (V20 + A2 (L - y)) * (R T m2 + A2 dy p2)                (5)
     m1, m2: ISO 6358 orifice flows through the valve, positive into the chamber (6), (7)
 
 For u > 0 the valve connects chamber 1 to supply and chamber 2 to exhaust; for u < 0 the
-other way round. docs/model.md gives each interpretation of the printed equations.
+other way round. F_stop is the end stops' contact force (positive towards +y). The rates in
+:func:`step_rates` choose the integrator's sub-step (:mod:`pneumatic_plant.simulator`).
+docs/model.md gives each interpretation of the printed equations.
 """
 import math
 from dataclasses import dataclass, fields
@@ -143,9 +145,12 @@ def orifice_flow(params, conductance, p_from, p_to):
 
     m = C rho0 p_up phi(p_down / p_up), negative when p_to > p_from (the flow reverses).
     """
-    b, r_lam, rho0 = params.critical_pressure_ratio, params.laminar_pressure_ratio, params.air_density
+    b, r_lam = params.critical_pressure_ratio, params.laminar_pressure_ratio
+    rho0 = params.air_density
     if p_from >= p_to:
-        return conductance * rho0 * p_from * flow_function(p_to / p_from, b, r_lam) if p_from > 0 else 0.0
+        if p_from <= 0.0:
+            return 0.0
+        return conductance * rho0 * p_from * flow_function(p_to / p_from, b, r_lam)
     return -conductance * rho0 * p_to * flow_function(p_from / p_to, b, r_lam)
 
 
@@ -190,7 +195,8 @@ def end_stop_force(params, y, velocity):
     else:
         return 0.0
     ramp = min(1.0, depth / params.end_stop_damping_depth)
-    return sign * max(0.0, params.end_stop_stiffness * depth + params.end_stop_damping * ramp * rate)
+    return sign * max(0.0, params.end_stop_stiffness * depth
+                      + params.end_stop_damping * ramp * rate)
 
 
 def chamber_volumes(params, y):
@@ -249,12 +255,14 @@ def step_rates(params, state, u, horizon=0.0):
     current velocity and acceleration allow. The rate counts as ``settled`` when the
     chamber stays on the laminar branch (r > laminar ratio) over the whole horizon (moved
     by dp_i/dt * horizon if that leads away from the port): its pressure is then within
-    (1 - r_lam) of the port pressure and only stability matters;
-    otherwise as ``transient``, together with the mechanical rate B / M +
+    (1 - r_lam) of the port pressure and only stability matters. Otherwise it counts as
+    ``transient``, together with the mechanical rate B / M +
     sqrt(gamma (A1^2 p1 / V1 + A2^2 p2 / V2) / M) (viscous friction and pneumatic spring).
-    If an end stop can be reached within ``horizon``: ``contact`` = sqrt(K / M) with the
-    contact stiffness K = k + c |dy| / end_stop_damping_depth (spring plus damping ramp),
-    and c / M joins ``settled``. With ``horizon`` = 0 the rates are those at the state.
+    ``chambers`` also gives each chamber's |dp_i/dt| and whether its pressure can cross the
+    critical ratio b within the horizon. If an end stop can be reached within ``horizon``:
+    ``contact`` = sqrt(K / M) with the contact stiffness K = k + c |dy| /
+    end_stop_damping_depth (spring plus damping ramp), and c / M joins ``settled``. With
+    ``horizon`` = 0 the rates are those at the state itself.
     """
     y, velocity, p1, p2 = state
     _, accel, dp1, dp2 = derivatives(params, state, u)

@@ -266,8 +266,12 @@ class PlantNode(Node):
 
     # -- lockstep --------------------------------------------------------------------
     def _lockstep_try_start(self):
-        subscribers = self.count_subscribers(interfaces.STATE_TOPIC)
-        if self._started or subscribers < self.settings.lockstep_subscribers:
+        """Start once ``lockstep_subscribers`` nodes subscribe to each sample topic and a
+        controller publishes commands, so that sample 0 reaches everyone."""
+        needed = self.settings.lockstep_subscribers
+        topics = (interfaces.STATE_TOPIC, *interfaces.PRESSURE_TOPICS)
+        if self._started or any(self.count_subscribers(t) < needed for t in topics) or \
+                (needed and not self.count_publishers(interfaces.COMMAND_TOPIC)):
             return
         self._started = True
         self._start_timer.cancel()

@@ -126,7 +126,8 @@ def test_fast_derivatives_match_model_derivatives(axis):
                             axis.stroke + rng.uniform(0.0, 2e-4)])
             p1, p2 = rng.uniform(0.8 * p_atm, 1.05 * p_s), rng.uniform(0.8 * p_atm, 1.05 * p_s)
             if i % 3 == 0:   # near the port pressures: the laminar branch
-                p1, p2 = p_s * (1 - rng.uniform(-1e-3, 2e-3)), p_atm * (1 + rng.uniform(-1e-3, 2e-3))
+                p1 = p_s * (1 - rng.uniform(-1e-3, 2e-3))
+                p2 = p_atm * (1 + rng.uniform(-1e-3, 2e-3))
             state = (y, rng.uniform(-1.5, 1.5), p1, p2)
             u = rng.uniform(-1.0, 1.0) * axis.conductance_max
             for u in (u, -u, 0.0):
@@ -161,17 +162,16 @@ def test_fast_substep_rule_matches_the_readable_rule(axis):
     for _ in range(3000):
         state = (rng.uniform(-1e-4, axis.stroke + 1e-4), rng.uniform(-1.2, 1.2),
                  rng.uniform(0.9e5, 6.1e5), rng.uniform(0.9e5, 6.1e5))
-        u = rng.uniform(-1.0, 1.0) * axis.conductance_max
+        voltage = rng.uniform(-axis.voltage_max, axis.voltage_max)
         sim.reset(state)
-        sim.step(model.conductance_to_voltage(axis, u))
-        expected = simulator.substeps(axis, state, model.voltage_to_conductance(
-            axis, sim.clamp_voltage(model.conductance_to_voltage(axis, u))), PERIOD)
-        assert sim.last_substeps == expected
+        sim.step(voltage)
+        u = model.voltage_to_conductance(axis, voltage)
+        assert sim.last_substeps == simulator.substeps(axis, state, u, PERIOD)
 
 
 def test_fast_path_integrates_the_readable_model(axis):
     """The simulator's trajectory equals RK4 on model.derivatives with the same sub-steps."""
-    volts = accuracy_profile()[:1500:]
+    volts = accuracy_profile()[:1500]
     states, substeps = simulate(axis, volts)
     x = axis.initial_state()
     for k, voltage in enumerate(volts):
