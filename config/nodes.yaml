@@ -85,16 +85,16 @@ pid_node:
     # numbers (u in m^3/(s Pa) per metre of error); the node converts them to volts through
     # valve.conductance_max, as the plant converts volts back (docs/controllers.md).
     gains_unit: conductance      # conductance | volt
-    p: 2.5e-6
-    i: 1.8e-7
-    d: 2.5e-7
-    i_clamp_min: 0.0             # both 0: no integral clamp (paper)
-    i_clamp_max: 0.0
+    p: 2.5e-6                    # Kp: conductance per m (-> 250 V/m), or V/m with gains_unit: volt
+    i: 1.8e-7                    # Ki: per (m s) (-> 18 V/(m s))
+    d: 2.5e-7                    # Kd: s per m (-> 25 V s/m)
+    i_clamp_min: 0.0             # V, bounds of the I term; both 0: no integral clamp (paper)
+    i_clamp_max: 0.0             # V
     u_clamp_min: -10.0           # V
     u_clamp_max: 10.0            # V
     antiwindup_strategy: none    # none | back_calculation | conditional_integration
     tracking_time_constant: 0.0  # s, back_calculation; 0 = sqrt(Ti*Td) or Ti
-    derivative_on_measurement: false
+    derivative_on_measurement: false  # true: D acts on -y only (no kick from the reference)
     derivative_filter_time_constant: 0.0  # s, first-order filter of the D term, 0 = none
     error_deadband: 0.0          # m
 
@@ -129,8 +129,10 @@ smc_node:
     realtime_priority: 0         # > 0: SCHED_FIFO priority (needs permission; warns if refused)
     lock_memory: false           # true: mlockall (needs permission; warns if refused)
     controller:
-      stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait
-      sync_timeout: 0.002          # s (wall clock, realtime): a sample whose parts are not all in
+      stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait;
+                                   # a gap this long between sample stamps resets the law's memory
+      sync_timeout: 0.002          # s (wall clock): a sample whose parts are not all in by then is
+                                   # skipped once a newer one arrives (realtime; lockstep only waits)
       velocity_source: measured    # measured | estimated (from position, for rigs without velocity)
       velocity_filter_cutoff: 50.0 # Hz, estimated velocity: first-order filtered difference
       diagnostics_decimation: 10   # publish internal terms every N-th sample

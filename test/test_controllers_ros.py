@@ -9,9 +9,13 @@ import math
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pneumatic_plant import interfaces
 from pneumatic_plant.model import AxisParameters
@@ -23,7 +27,6 @@ from pneumatic_controllers.trajectory import ReferenceBuffer
 pytestmark = pytest.mark.ros
 
 MS = 1_000_000
-NODE_ARGS = ('-p', 'executor:=single_threaded')
 LAWS = {'pid_node': pid, 'fl_node': feedback_linearization, 'smc_node': sliding_mode}
 PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
 
@@ -51,6 +54,11 @@ class LoopRecorder:
             node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
                                      self._on_diagnostics, 10),
         ]
+
+    def matched(self):
+        """The controller's commands and the reference reach this recorder."""
+        command, _, _, _, reference, _ = self._subscriptions
+        return command.get_publisher_count() >= 1 and reference.get_publisher_count() >= 1
 
     def _on_command(self, msg):
         self.command_count += 1
@@ -82,20 +90,23 @@ def run_lockstep(ros, launch, law, duration):
     recorder = LoopRecorder(ros)
     node = ros.node
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
-                       '-p', 'use_sim_time:=true', *NODE_ARGS)
-    controller = launch('pneumatic_controllers', law, '--ros-args', *NODE_ARGS)
+                       '-p', 'use_sim_time:=true')
+    controller = launch('pneumatic_controllers', law)
     discovered = ros.spin_until(
-        lambda: node.count_publishers(interfaces.COMMAND_TOPIC) >= 1
-        and node.count_publishers(interfaces.REFERENCE_TOPIC) >= 1
-        and node.count_subscribers(interfaces.STATE_TOPIC) >= 2, timeout=60)  # ours + its
+        lambda: recorder.matched() and node.count_subscribers(interfaces.STATE_TOPIC) >= 2,
+        timeout=60)  # state: ours and the controller's
     assert discovered, reference.output() + controller.output()
     # The plant starts once the controller and this recorder subscribe to its samples.
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
-                   '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}', *NODE_ARGS)
+                   '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}')
     steps = round(duration * 1000)
-    done = ros.spin_until(lambda: all(k * MS in recorder.commands for k in range(steps))
+    done = ros.spin_until(lambda: len(recorder.commands) >= steps
+                          and len(recorder.positions) >= steps
                           and plant.process.poll() is not None, timeout=30 + 20 * duration)
     assert done, (len(recorder.commands), plant.output(), controller.output())
+    missing = [k for k in range(steps)
+               if k * MS not in recorder.commands or k * MS not in recorder.positions]
+    assert not missing, f'no command recorded for samples {missing[:10]}...'
     assert plant.wait(10) == 0, plant.output()
     ros.spin_until(lambda: f'{law}: control' in recorder.diagnostics, timeout=5)
     for process in (controller, reference):
@@ -145,3 +156,199 @@ def test_two_lockstep_runs_give_identical_command_sequences(ros, launch):
     second = run_lockstep(ros, launch, 'smc_node', 2.0)[1]
     assert len(first) == 2000
     assert first == second
+
+
+class ScriptedPlant:
+    """The test process in the plant's place: publishes samples part by part, and a reference."""
+
+    def __init__(self, ros):
+        node = ros.node
+        qos = interfaces.sample_publisher_qos()
+        self.state_pub = node.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+        self.pressure_pubs = [node.create_publisher(FluidPressure, topic, qos)
+                              for topic in interfaces.PRESSURE_TOPICS]
+        self.reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                                   interfaces.reference_qos())
+        self.commands, self.terms = [], []
+        self.command_sub = node.create_subscription(
+            JointState, interfaces.COMMAND_TOPIC,
+            lambda msg: self.commands.append((interfaces.stamp_to_ns(msg.header.stamp),
+                                              msg.effort[0])), interfaces.recorder_subscriber_qos())
+        self.terms_sub = node.create_subscription(
+            JointState, '/pid_node/terms', lambda msg: self.terms.append(msg), 10)
+
+    def matched(self):
+        return all(p.get_subscription_count() >= 1 for p in
+                   (self.state_pub, *self.pressure_pubs, self.reference_pub)) \
+            and self.command_sub.get_publisher_count() >= 1 \
+            and self.terms_sub.get_publisher_count() >= 1
+
+    def publish_reference(self, profile, points):
+        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+        for k in range(points):
+            y, dy, ddy, dddy = profile.evaluate(k * MS / 1e9)
+            msg.points.append(JointTrajectoryPoint(
+                positions=[y], velocities=[dy], accelerations=[ddy], effort=[dddy],
+                time_from_start=Duration(sec=0, nanosec=k * MS)))
+        self.reference_pub.publish(msg)
+
+    def publish(self, stamp, part, sample):
+        y, dy, p1, p2 = sample
+        if part == 'state':
+            msg = JointState(name=[interfaces.JOINT_NAME], position=[y], velocity=[dy])
+            interfaces.set_stamp(msg.header.stamp, stamp)
+            self.state_pub.publish(msg)
+        else:
+            index = int(part[1]) - 1
+            msg = FluidPressure(fluid_pressure=(p1, p2)[index])
+            interfaces.set_stamp(msg.header.stamp, stamp)
+            self.pressure_pubs[index].publish(msg)
+
+
+def set_parameter(ros, name, value):
+    """SetParameters on pid_node; returns the rcl_interfaces SetParametersResult."""
+    client = ros.node.create_client(SetParameters, '/pid_node/set_parameters')
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    assert ros.spin_until(future.done, timeout=10)
+    ros.node.destroy_client(client)
+    return future.result().results[0]
+
+
+def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch):
+    plant = ScriptedPlant(ros)
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args',
+                        '-p', 'controller.stale_timeout:=1.0',
+                        '-p', 'controller.diagnostics_decimation:=1')
+    assert ros.spin_until(plant.matched, timeout=60), controller.output()
+    profile = Sine(0.15, 1.0, 0.25)
+    law = pid.from_parameters(load_parameters('pid_node'))   # the node's law, offline
+
+    def expect(stamp, sample, dt):
+        return law.update(sample, profile.evaluate(stamp / 1e9), dt)[0]
+
+    samples = {k: (0.25 + 0.001 * k, 0.01 * k, 3.5e5 + 100.0 * k, 3.5e5 - 50.0 * k)
+               for k in range(6)}
+    # Sample 0 part by part in a shuffled order, re-sent (with the reference) as the plant
+    # does until it is answered: the node's own subscriptions may match after ours.
+    for _ in range(20):
+        plant.publish_reference(profile, 100)
+        for part in ('p2', 'state', 'p1'):
+            plant.publish(0, part, samples[0])
+        if ros.spin_until(lambda: plant.commands, timeout=0.5):
+            break
+    assert plant.commands, controller.output()
+    assert plant.commands[0] == (0, expect(0, samples[0], 0.0))
+    answers = len(plant.commands)
+
+    def new_commands():
+        """Commands after the warm-up, without further repeats of sample 0."""
+        return [c for c in plant.commands[answers:] if c[0] != 0]
+
+    # Samples 1 and 2 interleaved.
+    for stamp, part in ((MS, 'state'), (2 * MS, 'p1'), (MS, 'p2'), (2 * MS, 'state'),
+                        (MS, 'p1'), (2 * MS, 'p2')):
+        plant.publish(stamp, part, samples[stamp // MS])
+    assert ros.spin_until(lambda: len(new_commands()) >= 2, timeout=10), controller.output()
+    expected = [(MS, expect(MS, samples[1], 1e-3)), (2 * MS, expect(2 * MS, samples[2], 1e-3))]
+    assert new_commands() == expected
+
+    # A re-sent sample (even with other values) gets the cached command, the law untouched.
+    for part in ('state', 'p1', 'p2'):
+        plant.publish(MS, part, samples[5])
+    assert ros.spin_until(lambda: len(new_commands()) >= 3, timeout=10)
+    assert new_commands()[2] == expected[0]
+    for part in ('state', 'p1', 'p2'):
+        plant.publish(3 * MS, part, samples[3])
+    assert ros.spin_until(lambda: len(new_commands()) >= 4, timeout=10)
+    assert new_commands()[3] == (3 * MS, expect(3 * MS, samples[3], 1e-3))
+
+    # NaN in a pressure: 0 V, and the law's memory is unchanged (checked by sample 5).
+    bad = (samples[4][0], samples[4][1], math.nan, samples[4][3])
+    for part in ('state', 'p1', 'p2'):
+        plant.publish(4 * MS, part, bad)
+    for part in ('state', 'p1', 'p2'):
+        plant.publish(5 * MS, part, samples[5])
+    assert ros.spin_until(lambda: len(new_commands()) >= 6, timeout=10)
+    assert new_commands()[4:6] == [(4 * MS, 0.0), (5 * MS, expect(5 * MS, samples[5], 1e-3))]
+
+    # Terms: one JointState per sample (decimation 1), stamped with the sample.
+    def terms_of(stamp):
+        return [m for m in plant.terms if interfaces.stamp_to_ns(m.header.stamp) == stamp]
+
+    assert ros.spin_until(lambda: terms_of(5 * MS), timeout=10)
+    assert [len(terms_of(k * MS)) for k in range(1, 6)] == [1] * 5   # none for the repeat
+    terms = terms_of(MS)[0]
+    assert list(terms.name)[:4] == ['error', 'p_term', 'i_term', 'd_term']
+    assert terms.position[1] == pytest.approx(250.0 * (profile.evaluate(1e-3)[0] - samples[1][0]))
+
+    # Runtime parameters: a bad value is refused with the reason, a good one is taken.
+    result = set_parameter(ros, 'p', -1.0)
+    assert not result.successful and '"p"' in result.reason
+    result = set_parameter(ros, 'antiwindup_strategy', 'clamp')
+    assert not result.successful and 'back_calculation' in result.reason
+    assert set_parameter(ros, 'antiwindup_strategy', 'back_calculation').successful
+
+    # No sample for stale_timeout: one 0 V command, stamped with the last sample answered.
+    assert ros.spin_until(lambda: len(new_commands()) >= 7, timeout=10), controller.output()
+    assert new_commands()[6] == (5 * MS, 0.0)
+    assert ros.spin_until(lambda: 'no sample for 1 s' in controller.output(), timeout=10)
+
+
+def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
+    node = ros.node
+    clock_pub = node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
+                                      interfaces.clock_publisher_qos())
+    messages = []
+    subscription = node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                            messages.append, interfaces.reference_qos())
+    reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
+                       '-p', 'use_sim_time:=true')
+    # /clock has two subscribers in the node: rclpy's time source and the node's own.
+    assert ros.spin_until(lambda: clock_pub.get_subscription_count() >= 2
+                          and subscription.get_publisher_count() >= 1, timeout=60)
+
+    def tick(ns):
+        msg = Clock()
+        interfaces.set_stamp(msg.clock, ns)
+        clock_pub.publish(msg)
+
+    tick(0)
+    assert ros.spin_until(lambda: messages, timeout=10), reference.output()
+    first = messages[0]
+    assert interfaces.stamp_to_ns(first.header.stamp) == 0
+    assert list(first.joint_names) == [interfaces.JOINT_NAME]
+    offsets = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+               for p in first.points]
+    assert offsets == [k * MS for k in range(201)]            # [0, 0.2 s] every 1 ms
+    sine = Sine(0.15, 1.0, 0.25)
+    for k in (0, 37, 200):
+        point = first.points[k]
+        assert (point.positions[0], point.velocities[0], point.accelerations[0],
+                point.effort[0]) == sine.evaluate(k * MS / 1e9)   # effort carries the jerk
+    # Time stands still: the message is sent again (wall clock), unchanged.
+    assert ros.spin_until(lambda: len(messages) >= 2, timeout=10)
+    assert messages[1].points == first.points
+    # The next message when /clock passes publish_period (0.05 s), ahead by the horizon.
+    count = len(messages)
+    tick(30 * MS)
+    tick(61 * MS)
+    assert ros.spin_until(lambda: any(interfaces.stamp_to_ns(m.header.stamp) == 61 * MS
+                                      for m in messages[count:]), timeout=10)
+    latest = [m for m in messages if interfaces.stamp_to_ns(m.header.stamp) == 61 * MS][0]
+    assert len(latest.points) == 201
+
+
+@pytest.mark.parametrize('package_node, args, words', [
+    ('pid_node', ['-p', 'antiwindup_strategy:=clamp'],
+     ['"antiwindup_strategy"', 'none, back_calculation, conditional_integration']),
+    ('fl_node', ['-p', 'poles:=[-6.0, 100.0, -100.0]'], ['"poles"']),
+    ('smc_node', ['-p', 'controller.velocity_source:=encoder'], ['"controller.velocity_source"']),
+    ('reference_node', ['-p', 'sine_bias:=0.5'], ['"profile"', 'model.stroke']),
+])
+def test_a_bad_parameter_stops_the_node_with_its_name(launch, package_node, args, words):
+    process = launch('pneumatic_controllers', package_node, '--ros-args', *args)
+    assert process.wait(30) == 2
+    output = process.output()
+    assert all(word in output for word in words), output

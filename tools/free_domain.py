@@ -1,13 +1,17 @@
-"""Print a ROS domain id (1..100) that no other run on this machine holds right now.
+"""Run a command in a ROS domain (1..100) that no other run on this machine holds.
 
-Each id is held through an exclusive lock on /tmp/pneumatic_axis_domains/<id>.lock by the
-process that passes --hold PID (the default: the parent shell); the test suite uses the same
-allocator per test (test/ros_harness.py), drawing from 101..200 so a suite never meets a demo.
+    python tools/free_domain.py --exec -- COMMAND [ARGS...]
+
+The id is held by an exclusive lock on /tmp/pneumatic_axis_domains/<id>.lock, whose file
+descriptor the command inherits: the domain stays taken until the command and every child
+holding the descriptor have exited. The test suite uses the same allocator per test
+(test/ros_harness.py), drawing from 101..200, so a test never meets a demo.
 """
 import argparse
 import fcntl
 import os
 import random
+import sys
 
 LOCK_DIR = '/tmp/pneumatic_axis_domains'
 
@@ -29,9 +33,18 @@ def acquire(first, last):
 
 
 if __name__ == '__main__':
-    parser = argparse.ArgumentParser(description=__doc__)
+    argv = sys.argv[1:]
+    split = argv.index('--') if '--' in argv else len(argv)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--first', type=int, default=1)
     parser.add_argument('--last', type=int, default=100)
-    args = parser.parse_args()
-    domain, _ = acquire(args.first, args.last)
-    print(domain)
+    parser.add_argument('--exec', action='store_true', required=True)
+    args = parser.parse_args(argv[:split])
+    command = argv[split + 1:]
+    if not command:
+        parser.error('--exec needs a command after --')
+    domain, handle = acquire(args.first, args.last)
+    os.set_inheritable(handle.fileno(), True)
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.execvp(command[0], command)

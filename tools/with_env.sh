@@ -6,9 +6,8 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 # shellcheck disable=SC1091
 source "$root/env.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-  ROS_DOMAIN_ID=$("$root/.venv/bin/python" "$root/tools/free_domain.py")
-  export ROS_DOMAIN_ID
-fi
 cd "$root"
-exec "$@"
+if [ -n "${ROS_DOMAIN_ID:-}" ]; then
+  exec "$@"
+fi
+exec "$root/.venv/bin/python" "$root/tools/free_domain.py" --exec -- "$@"

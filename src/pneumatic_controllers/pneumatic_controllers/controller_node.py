@@ -18,6 +18,8 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
   stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
   about once a second.
+* ``realtime_priority`` / ``lock_memory`` (config/nodes.yaml ``/**``) apply as in the
+  plant: opt-in SCHED_FIFO and mlockall, with a warning when the OS refuses.
 * Every parameter can change at runtime (``ros2 param set``); the whole set is validated,
   a rejected change says why and keeps the old values; the law keeps its memory (the PID
   integral) across a change.
@@ -31,7 +33,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import diagnostics, interfaces
-from pneumatic_plant.node_support import ParameterBinding
+from pneumatic_plant.node_support import ParameterBinding, apply_realtime_settings
 from pneumatic_plant.params import ConfigError, load_parameters, require
 
 from .sample_sync import SampleSync
@@ -97,6 +99,9 @@ class ControllerNode(Node):
             self, lambda values: ControllerSettings.from_parameters(values, self.build_law),
             on_change=self._on_settings, extra=load_parameters(self.node_name))
         self.settings = settings = self._binding.value
+        values = self._binding.values
+        apply_realtime_settings(self, int(values.get('realtime_priority', 0)),
+                                bool(values.get('lock_memory', False)))
         self.law = settings.law
         self.term_names = list(self.law.term_names())
         self.estimator = VelocityEstimator(settings.velocity_filter_cutoff)

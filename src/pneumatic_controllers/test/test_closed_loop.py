@@ -47,9 +47,11 @@ def test_paper_sine_is_tracked_at_least_as_well_as_the_paper_reports(name, plant
     assert peak < PAPER_MAX_ERROR[name]
 
 
-@pytest.mark.parametrize('name, bound', [('pid', 5.7e-3), ('fl', 1.5e-3), ('smc', 0.4e-3)])
+@pytest.mark.parametrize('name, bound', [('pid', 5.7e-3), ('fl', 1.5e-3), ('smc', 1.5e-3)])
 def test_paper_sine_with_velocity_estimated_from_position(name, bound, plant):
-    # controller.velocity_filter_cutoff 50 Hz: FL (k_v = 11200) loses most to the lag
+    # controller.velocity_filter_cutoff 50 Hz. The paper has no such case; the bound is its
+    # PID figure for the PID and its exact-linearization figure for the two model-based
+    # laws. FL (k_v = 11200 1/s^2) loses most to the filter's lag.
     result = closed_loop.run(controller(name), PAPER_SINE, plant, duration=5.0,
                              velocity_estimator=VelocityEstimator(50.0))
     peak = report(f'{name} (velocity estimated, 50 Hz)', result,

@@ -14,7 +14,8 @@ million of them. This one works per chunk instead:
 When the summary or the indexes are missing (a recording killed before it closed the
 file) the records are scanned from the start up to the last complete one, and the result
 says that the bag was truncated (:attr:`Recording.truncated`, :attr:`Recording.problem`).
-In this mode the chunks' CRCs are checked, so a chunk cut or damaged at the end is dropped.
+Each chunk's CRC is checked when the writer stored one: a damaged chunk is an error in a
+complete bag, and where a truncated bag's readable part ends.
 
 Topics are options: names without a leading ``/`` are relative to the axis' namespace,
 found from the state topic when not given, so a bag of ``ros2 bag record`` under
@@ -351,8 +352,8 @@ class _McapFile:
             data = np.frombuffer(data, dtype=np.uint8)
         if data.size != uncompressed_size:
             return None, f'chunk at byte {chunk.offset}: {data.size} bytes, expected {uncompressed_size}'
-        if self.truncated and crc and zlib.crc32(data) != crc:
-            return None, f'chunk at byte {chunk.offset}: CRC mismatch'
+        if crc and zlib.crc32(data) != crc:
+            return None, f'chunk at byte {chunk.offset}: CRC mismatch (damaged data)'
         return data, ''
 
     def index_offsets(self, chunk, channel_id):

@@ -7,9 +7,10 @@ directory (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = this n
 (simulated time with ``use_sim_time:=true``), publish time = the header stamp in the bytes.
 A topic's channel is created at its first message, with the QoS its publishers offer.
 
-The samples are also decoded (:mod:`pneumatic_eval.cdr`) into a
-:class:`pneumatic_eval.trial.TrialBuilder`, and every ``metrics_period`` s (wall clock) the
-trial so far is evaluated with the same function ``analyze`` uses offline and published on
+The callback does only that and keeps the sample messages' bytes; every ``metrics_period``
+s (wall clock) they are decoded a block at a time (:mod:`pneumatic_eval.cdr`'s vectorized
+decoders) into a :class:`pneumatic_eval.trial.TrialBuilder`, and the trial so far is
+evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
 they use at most a tenth of the time.
 
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -137,6 +139,9 @@ class EvaluatorNode(Node):
         self._channels = {}
         self._first_stamp = None
         self._last_stamp = {role: None for role in STREAMS}
+        self._pending = {role: [] for role in ('state', 'pressure_1', 'pressure_2', 'command',
+                                               'reference')}
+        self._layouts = {}
         self._end_stamp = None
         self._ending_since = None
         self._finished = False
@@ -170,13 +175,18 @@ class EvaluatorNode(Node):
                 offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
         return self._channels[role]
 
+    def _now_ns(self):
+        """Receive time: the ROS clock (simulated time under use_sim_time)."""
+        clock = self.get_clock()
+        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+
     def _on_message(self, role, data):
+        """Record the bytes; keep a sample's bytes for the next decoding in a block."""
         if self._finished:
             return
-        log_ns = self.get_clock().now().nanoseconds
+        log_ns = self._now_ns()
         try:
-            stamp = (cdr.decode_clock(data) if role == 'clock'
-                     else cdr.header_stamp_ns(data))
+            stamp = cdr.decode_clock(data) if role == 'clock' else cdr.header_stamp_ns(data)
         except cdr.CdrError:
             stamp = None
         try:
@@ -190,30 +200,56 @@ class EvaluatorNode(Node):
         if stamp is None:
             self.undecodable += 1
             return
-        if role in ('clock', 'diagnostics'):
+        pending = self._pending.get(role)
+        if pending is None:                   # /clock, /diagnostics: recorded only
             return
-        try:
-            self._collect(role, data, log_ns, stamp)
-        except cdr.CdrError:
-            self.undecodable += 1
-
-    def _collect(self, role, data, log_ns, stamp):
-        if role == 'reference':
-            msg = cdr.decode_joint_trajectory(data)
-            if interfaces.JOINT_NAME in msg.joint_names:
-                self.builder.add_reference(trial.ReferenceSegment(
-                    log_ns, *msg.joint(interfaces.JOINT_NAME)))
-            return
-        if role in ('pressure_1', 'pressure_2'):
-            value = cdr.decode_fluid_pressure(data).fluid_pressure
-        elif role == 'state':
-            value = cdr.decode_joint_state(data).value('position', interfaces.JOINT_NAME)
-        else:
-            value = cdr.decode_joint_state(data).value('effort', interfaces.VALVE_NAME)
-        self.builder.add(role, log_ns, stamp, value)
+        pending.append((data, log_ns))
         self._last_stamp[role] = stamp
         if role == 'state':
             self._on_state_stamp(stamp)
+        elif self._ending_since is not None:
+            self._check_end()
+
+    def _decode_pending(self):
+        """Decode the samples received since the last call into the trial, per topic with
+        the vectorized decoders (a message that does not decode is counted and skipped)."""
+        for role, pending in self._pending.items():
+            if not pending:
+                continue
+            self._pending[role] = []
+            datas, logs = zip(*pending)
+            buf = np.frombuffer(b''.join(datas), dtype=np.uint8)
+            lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
+            offsets = np.cumsum(lengths) - lengths
+            logs = np.array(logs, dtype=np.int64)
+            try:
+                self._add_decoded(role, buf, offsets, lengths, logs)
+            except cdr.CdrError:
+                for k in range(len(datas)):   # find the bad ones
+                    try:
+                        self._add_decoded(role, buf, offsets[k:k + 1], lengths[k:k + 1],
+                                          logs[k:k + 1])
+                    except cdr.CdrError:
+                        self.undecodable += 1
+
+    def _add_decoded(self, role, buf, offsets, lengths, logs):
+        if role == 'reference':
+            messages = cdr.joint_trajectory_arrays(buf, offsets, lengths, self._layouts)
+            for log_ns, msg in zip(logs.tolist(), messages):
+                if interfaces.JOINT_NAME in msg.joint_names:
+                    self.builder.add_reference(trial.ReferenceSegment(
+                        log_ns, *msg.joint(interfaces.JOINT_NAME)))
+            return
+        if role in ('pressure_1', 'pressure_2'):
+            decoded = cdr.fluid_pressure_arrays(buf, offsets, lengths)
+            values = decoded.fluid_pressure
+        elif role == 'state':
+            decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.JOINT_NAME)
+            values = decoded.position
+        else:
+            decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.VALVE_NAME)
+            values = decoded.effort
+        self.builder.add(role, logs, decoded.stamp_ns, values)
 
     # -- end of the trial ------------------------------------------------------------
     def _on_state_stamp(self, stamp):
@@ -249,13 +285,17 @@ class EvaluatorNode(Node):
 
     # -- metrics ---------------------------------------------------------------------
     def evaluate(self):
+        self._decode_pending()
         return trial.evaluate(self.builder.trial(), self.settings.axis.conductance_max,
                               self.settings.axis.voltage_max, self.settings.steady_state_after,
                               buffer=self.builder.buffer)
 
     def _on_metrics_timer(self):
         now = time.monotonic()
-        if self._finished or now < self._next_evaluation or not self.builder.count('state'):
+        if self._finished:
+            return
+        self._decode_pending()
+        if now < self._next_evaluation or not self.builder.count('state'):
             return
         started = time.perf_counter()
         evaluation = self.evaluate()

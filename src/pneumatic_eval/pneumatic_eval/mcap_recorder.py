@@ -17,28 +17,27 @@ rosbag2_storage_mcap writes it:
   (the bag information, as rosbag2 stores it), then the summary: schemas, channels,
   statistics, chunk and metadata indexes, summary offsets, footer.
 
-The file is written through the ``mcap`` package's Writer, which keeps the open chunk in
-memory and writes it out whole when it is full; every write to the file is flushed at once.
-So if the process dies, the file ends after the last complete chunk and its indexes (or a
-partial record after it): readers that scan (``pneumatic_eval.bag_reader``, ``mcap``'s
-non-seeking reader, ``ros2 bag reindex``) recover everything up to there. metadata.yaml is
-written at close, as rosbag2 does.
+The file is written by :class:`pneumatic_eval.mcap_writer.McapWriter`, which keeps the open
+chunk in memory and writes it out whole, with its indexes, when it is full; every write to
+the file is flushed at once. So if the process dies, the file ends after the last complete
+chunk and its indexes (or a partial record after it): readers that scan
+(``pneumatic_eval.bag_reader``, ``mcap``'s non-seeking reader, ``ros2 bag reindex``) recover
+everything up to there. metadata.yaml is written at close, as rosbag2 does.
 """
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from mcap import __version__ as mcap_version
-from mcap.writer import CompressionType, Writer
 
 from . import msgdefs
+from .mcap_writer import McapWriter
 
 #: The rosbag2 metadata format this module writes (Jazzy).
 METADATA_VERSION = 9
-COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}
-LIBRARY = f'pneumatic_eval mcap_recorder (python mcap {mcap_version})'
+#: compression option -> the MCAP chunk compression name.
+COMPRESSIONS = {'zstd': 'zstd', 'lz4': 'lz4', 'none': ''}
+LIBRARY = 'pneumatic_eval mcap_recorder'
 
 #: RMW_DURATION_INFINITE as rosbag2 records it, {sec, nsec}.
 DURATION_INFINITE = (9223372036, 854775807)
@@ -167,8 +166,8 @@ class BagRecorder:
             raise RecorderError(f'cannot create bag {self.directory}: {exc.strerror}') from exc
         self.compression = compression
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
-        self._writer = Writer(self._file, chunk_size=int(chunk_size),
-                              compression=COMPRESSIONS[compression])
+        self._writer = McapWriter(self._file, compression=COMPRESSIONS[compression],
+                                  chunk_size=int(chunk_size))
         self._writer.start(profile='ros2', library=LIBRARY)
         self._schemas = {}
         self._topics = {}
@@ -201,14 +200,13 @@ class BagRecorder:
                 text = msgdefs.message_definition(type_name)
             except msgdefs.DefinitionNotFound as exc:
                 raise RecorderError(f'no message definition for {type_name}: {exc}') from exc
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding='ros2msg', data=text.encode())
+            self._schemas[type_name] = self._writer.register_schema(type_name, 'ros2msg',
+                                                                    text.encode())
         qos = tuple(offered_qos)
         type_hash = msgdefs.type_hash(type_name)
         channel_id = self._writer.register_channel(
-            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': serialize_qos_profiles(qos),
-                      'topic_type_hash': type_hash})
+            topic, 'cdr', self._schemas[type_name],
+            {'offered_qos_profiles': serialize_qos_profiles(qos), 'topic_type_hash': type_hash})
         info = _Topic(topic, type_name, channel_id, qos, type_hash)
         self._topics[topic] = info
         self._by_channel[channel_id] = info
@@ -223,10 +221,8 @@ class BagRecorder:
         if self.closed:
             raise RecorderError(f'bag {self.directory} is closed')
         info = self._by_channel[channel_id]
-        log_time_ns = int(log_time_ns)
-        publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
-        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=max(publish, 0))
+        publish = log_time_ns if publish_time_ns is None or publish_time_ns < 0 else publish_time_ns
+        self._writer.add_message(channel_id, log_time_ns, data, publish)
         info.message_count += 1
         self.message_count += 1
         if self.start_time_ns is None or log_time_ns < self.start_time_ns:

@@ -172,26 +172,29 @@ def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STE
 
 
 class _Column:
-    """A growing column of numbers: appended one by one, read as one numpy array."""
+    """A growing column of numbers, appended in blocks, read as one numpy array."""
 
     def __init__(self, dtype):
-        self.dtype, self.parts, self.pending = dtype, [], []
+        self.dtype, self.parts, self.size = dtype, [], 0
 
-    def append(self, value):
-        self.pending.append(value)
+    def extend(self, values):
+        values = np.asarray(values, dtype=self.dtype)
+        self.parts.append(values)
+        self.size += values.size
 
     def array(self):
-        if self.pending:
-            self.parts = [np.concatenate(self.parts + [np.array(self.pending, dtype=self.dtype)])]
-            self.pending = []
-        return self.parts[0] if self.parts else np.zeros(0, dtype=self.dtype)
+        if len(self.parts) != 1:
+            self.parts = [np.concatenate(self.parts) if self.parts
+                          else np.zeros(0, dtype=self.dtype)]
+        return self.parts[0]
 
 
 class TrialBuilder:
-    """A :class:`Trial` filled one message at a time (the evaluator node's online copy).
+    """A :class:`Trial` filled block by block as messages arrive (the evaluator node's copy).
 
-    Reference messages also go into :attr:`buffer` as they arrive, so evaluating needs no
-    rebuild; a message the buffer rejects is counted in :attr:`rejected_references`.
+    Reference messages also go into :attr:`buffer` in the order they arrive, so evaluating
+    needs no rebuild; a message the buffer rejects is counted in
+    :attr:`rejected_references`.
     """
 
     def __init__(self):
@@ -202,13 +205,11 @@ class TrialBuilder:
         self._columns = {name: (_Column(np.int64), _Column(np.int64), _Column(float))
                          for name in ('state', 'pressure_1', 'pressure_2', 'command')}
 
-    def add(self, stream, log_ns, stamp_ns, value):
-        """One sample of ``stream`` ('state': position, 'pressure_1'/'pressure_2':
-        pressure, 'command': voltage)."""
-        log, stamp, values = self._columns[stream]
-        log.append(log_ns)
-        stamp.append(stamp_ns)
-        values.append(value)
+    def add(self, stream, log_ns, stamp_ns, values):
+        """Samples of ``stream`` ('state': position, 'pressure_1'/'pressure_2': pressure,
+        'command': voltage): arrays (or single numbers) of receive time, stamp, value."""
+        for column, data in zip(self._columns[stream], (log_ns, stamp_ns, values)):
+            column.extend(np.atleast_1d(data))
 
     def add_reference(self, segment):
         self._reference.append(segment)
@@ -219,8 +220,7 @@ class TrialBuilder:
             self.rejected_references += 1
 
     def count(self, stream):
-        log, _, _ = self._columns[stream]
-        return len(log.pending) + sum(p.size for p in log.parts)
+        return self._columns[stream][0].size
 
     def trial(self):
         arrays = {name: tuple(c.array() for c in cols) for name, cols in self._columns.items()}

@@ -101,7 +101,7 @@ def test_evaluate_uses_the_reference_and_the_commands():
     segment = ReferenceSegment(0, STAMPS, np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4))
     builder = TrialBuilder()
     for k in range(4):
-        builder.add('state', k, int(STAMPS[k]), float(Y[k]))
+        builder.add("state", k, int(STAMPS[k]), float(Y[k]))
         builder.add('command', k, int(STAMPS[k]), float(VOLTS[k]))
     builder.add('state', 9, int(STAMPS[1]), 99.0)    # a lockstep re-send: counts once
     builder.add_reference(segment)

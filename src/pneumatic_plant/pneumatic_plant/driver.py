@@ -13,8 +13,10 @@ docs/hardware.md describes the behaviour; in short:
   of the position over the device's own clock.
 * Each sample is stamped by the caller (the ROS clock at receipt); the core remembers
   stamp -> sensor sequence so that every command frame echoes the sequence of the sample the
-  command answers. Commands answering an unknown stamp, or a sample received more than
-  ``command_timeout`` ago, are dropped and counted.
+  command answers. Commands answering an unknown stamp (``unmatched_commands``), or a
+  sample received more than ``command_timeout`` ago (``stale_commands``), are dropped; a
+  sample not answered before the next one arrives counts in ``late_commands``, as in
+  plant_node.
 * Commands: NaN/inf dropped, out-of-range clamped (:class:`CommandGuard`, counted); a
   command that drives further into an end stop beyond a soft limit is cut to 0 V (positive
   voltage moves towards y = L, negative towards y = 0).
@@ -198,9 +200,10 @@ class DriverCounters:
     frames_sensor_fault: int = 0   # the device flagged SENSOR_FAULT
     frames_out_of_range: int = 0   # a calibrated value outside the sensors' range
     commands_received: int = 0
-    commands_unmatched: int = 0    # stamp of no recent sample
-    commands_late: int = 0         # answering a sample older than command_timeout
-    commands_blocked: int = 0      # arrived while e-stopped or faulted
+    unmatched_commands: int = 0    # stamp of no recent sample: dropped
+    stale_commands: int = 0        # answering a sample received > command_timeout ago: dropped
+    late_commands: int = 0         # samples not answered before the next one (as plant_node)
+    commands_blocked: int = 0      # arrived while e-stopped or faulted: dropped
     soft_limit_cuts: int = 0
     stale_events: int = 0
     estops: int = 0
@@ -241,6 +244,7 @@ class DriverCore:
         self._last_sent_ns = None
         self._last_forwarded_ns = None
         self._last_echo = None
+        self._answered_stamp = None
 
     def apply_settings(self, settings):
         """Take runtime-changed settings (addresses excepted: the node keeps those)."""
@@ -317,6 +321,8 @@ class DriverCore:
     def _accept(self, sample, now_ns):
         if self._last_valid_ns is not None and self.stream == 'running':
             self.frame_intervals.add((now_ns - self._last_valid_ns) * 1e-9)
+        if self.last_sample is not None and self._answered_stamp != self.last_sample.stamp_ns:
+            self.counters.late_commands += 1
         self._last_valid_ns = now_ns
         self._last_stamp_ns = sample.stamp_ns
         self._samples[sample.stamp_ns] = (sample.sequence, now_ns)
@@ -381,12 +387,13 @@ class DriverCore:
         c.commands_received += 1
         entry = self._samples.get(stamp_ns)
         if entry is None:
-            c.commands_unmatched += 1
+            c.unmatched_commands += 1
             return None
         sensor_sequence, received_ns = entry
         if now_ns - received_ns > self.settings.command_timeout * 1e9:
-            c.commands_late += 1
+            c.stale_commands += 1
             return None
+        self._answered_stamp = stamp_ns
         voltage = self.guard.offer(voltage, now_ns * 1e-9)
         if voltage is None:
             return None
@@ -495,7 +502,7 @@ class DriverCore:
             problems.append('device watchdog tripped')
         if rejected:
             problems.append(f'{rejected} sensor frames rejected')
-        if g.nonfinite or c.commands_unmatched or c.commands_late:
+        if g.nonfinite or c.unmatched_commands or c.stale_commands:
             problems.append('commands dropped')
         if problems and level == 'ok':
             level = 'warn'
@@ -516,8 +523,9 @@ class DriverCore:
             'frames_sensor_fault': c.frames_sensor_fault,
             'frames_out_of_range': c.frames_out_of_range,
             'commands_received': c.commands_received,
-            'commands_unmatched': c.commands_unmatched,
-            'commands_late': c.commands_late,
+            'unmatched_commands': c.unmatched_commands,
+            'stale_commands': c.stale_commands,
+            'late_commands': c.late_commands,
             'commands_nonfinite': g.nonfinite,
             'commands_clamped': g.clamped,
             'commands_blocked': c.commands_blocked,

@@ -19,7 +19,8 @@ from std_srvs.srv import Trigger
 
 from . import diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
-from .node_support import ParameterBinding, run
+from .node_support import ParameterBinding, apply_realtime_settings, run
+from .params import require
 from .transport import UdpTransport
 
 ESTOP_SERVICE = 'estop'
@@ -55,7 +56,7 @@ class DriverNode(Node):
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos())
+                                 interfaces.control_subscriber_qos(depth=100))
         self.create_service(Trigger, ESTOP_SERVICE, self._on_estop)
         self.create_service(Trigger, RESET_ESTOP_SERVICE, self._on_reset_estop)
         self._state_msg = JointState(name=[interfaces.JOINT_NAME])
@@ -64,6 +65,9 @@ class DriverNode(Node):
         from rclpy.clock import Clock, ClockType
         self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        values = self._binding.values
+        apply_realtime_settings(self, require(values, 'realtime_priority', int),
+                                values.get('lock_memory') is True)   # before the thread
         self._stop = threading.Event()
         self._receiver = threading.Thread(target=self._receive_loop, name='driver_receiver',
                                           daemon=True)

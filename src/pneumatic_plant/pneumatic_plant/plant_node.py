@@ -19,6 +19,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -211,6 +212,9 @@ class PlantNode(Node):
         (self.get_logger().error if code else self.get_logger().info)(message)
         self.exit_code = code
         self._publish_diagnostics()
+        # The last samples must reach every reliable subscriber (the recorder) before exit.
+        for pub in (self.state_pub, *self.pressure_pubs, self.diag_pub):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
         self.context.try_shutdown()
 
     # -- realtime --------------------------------------------------------------------

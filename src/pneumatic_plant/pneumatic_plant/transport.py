@@ -89,16 +89,18 @@ class UdpTransport(DatagramTransport):
         self._socket.setblocking(False)
 
     def _check_route(self, names):
+        """ConfigError unless the kernel has a route from the bound address to the peer
+        (connect() on a UDP socket sends nothing)."""
+        local_host = self._socket.getsockname()[0]
         probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            probe.bind((self._socket.getsockname()[0], 0))
+            probe.bind((local_host, 0))
             probe.connect(self.remote)
         except OSError as exc:
             self._socket.close()
             raise ConfigError(
                 f'parameters "{names[2]}", "{names[3]}" = {self.remote[0]}:{self.remote[1]}: '
-                f'unreachable from {names[0]} {self._socket.getsockname()[0]} '
-                f'({exc.strerror})') from exc
+                f'unreachable from {names[0]} {local_host} ({exc.strerror})') from exc
         finally:
             probe.close()
 

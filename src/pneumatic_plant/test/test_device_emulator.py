@@ -195,3 +195,11 @@ def test_emulator_sensors_match_the_driver_calibration_by_default():
     assert (emulator['local_address'], emulator['local_port']) == (driver['device_address'],
                                                                    driver['device_port'])
     assert driver['device_address'] == '127.0.0.1' == driver['local_address']
+
+
+def test_main_stops_with_exit_code_2_naming_a_bad_parameter(capsys):
+    from pneumatic_plant.device_emulator import main
+    assert main(['--rate-hz', '0', '--local-port', '0']) == 2
+    assert '"rate_hz"' in capsys.readouterr().err
+    assert main(['--host-address', '127.0.0.300', '--local-port', '0']) == 2
+    assert '"host_address"' in capsys.readouterr().err

@@ -1,4 +1,6 @@
-"""The rig protocol (ROS-free): layout, round trips, and every corruption class rejected."""
+"""The rig protocol (ROS-free): layout, round trips, every corruption class rejected; and
+the UDP transport on loopback."""
+import socket
 import struct
 
 import pytest
@@ -6,6 +8,8 @@ import pytest
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_protocol import (CommandFlags, CommandFrame, ProtocolError,
                                              SensorFrame, SensorStatus)
+from pneumatic_plant.params import ConfigError
+from pneumatic_plant.transport import UdpTransport
 
 SENSOR = SensorFrame(sequence=0xFFFFFFFE, device_time_us=123_456_789_012, position_raw=-250_000,
                      pressure_1_raw=17_500, pressure_2_raw=2_147_483_647,
@@ -121,3 +125,49 @@ def test_sequence_delta_orders_across_the_wrap():
     assert protocol.sequence_delta(0, 0xFFFFFFFF) == 1
     assert protocol.sequence_delta(0xFFFFFFFF, 2) == -3
     assert protocol.sequence_delta(10, 2) == 8
+
+
+# -- the UDP transport (loopback only) ---------------------------------------------------
+def test_udp_transport_exchanges_datagrams_with_its_peer_only():
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(('127.0.0.1', 0))
+    stranger.bind(('127.0.0.1', 0))
+    link = UdpTransport(('127.0.0.1', 0), peer.getsockname())
+    try:
+        assert link.receive(0.0) is None
+        link.send(b'to the peer')
+        assert peer.recvfrom(100) == (b'to the peer', link.local_address)
+        stranger.sendto(b'not from the peer', link.local_address)
+        peer.sendto(b'from the peer', link.local_address)
+        assert link.receive(2.0) == b'from the peer'
+        assert link.foreign_datagrams == 1
+        assert link.last_foreign == stranger.getsockname()
+        assert link.receive(0.01) is None
+    finally:
+        link.close()
+        peer.close()
+        stranger.close()
+
+
+@pytest.mark.parametrize('local, remote, name', [
+    (('127.0.0.1', 0), ('127.0.0.300', 47300), 'device_address'),
+    (('127.0.0.1', 0), ('', 47300), 'device_address'),
+    (('127.0.0.1', 0), ('127.0.0.1', 0), 'device_port'),
+    (('127.0.0.1', 70000), ('127.0.0.1', 47300), 'local_port'),
+    (('192.0.2.1', 0), ('127.0.0.1', 47300), 'local_address'),   # not an address of ours
+    (('127.0.0.1', 0), ('192.0.2.1', 47300), 'device_address'),  # no route from loopback
+])
+def test_unusable_addresses_are_a_config_error_naming_the_parameter(local, remote, name):
+    with pytest.raises(ConfigError, match=f'"{name}"'):
+        UdpTransport(local, remote)
+
+
+def test_a_port_in_use_is_a_config_error():
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    holder.bind(('127.0.0.1', 0))
+    try:
+        with pytest.raises(ConfigError, match='cannot bind'):
+            UdpTransport(holder.getsockname(), ('127.0.0.1', 47300))
+    finally:
+        holder.close()

@@ -203,6 +203,16 @@ def test_a_command_echoes_the_sequence_of_the_sample_it_answers():
     assert len({f.sequence for f in rig.commands()}) == len(rig.commands())  # unique
 
 
+def test_samples_left_unanswered_when_the_next_arrives_count_as_late():
+    rig = Rig()
+    for answered in (True, True, False, True, False, False, True):
+        sample = rig.receive(rig.frame())
+        if answered:
+            rig.command(1.0, sample)
+    rig.receive(rig.frame())
+    assert rig.core.counters.late_commands == 3
+
+
 def test_unsafe_commands_are_dropped_or_clamped_and_counted():
     rig = Rig(valve_voltage_limit=4.0)
     sample = rig.receive(rig.frame())
@@ -215,7 +225,7 @@ def test_unsafe_commands_are_dropped_or_clamped_and_counted():
     assert rig.command(1.0, sample, delay=6 * MS) is None                   # too late
     values = rig.core.diagnostics(rig.now)[2]
     assert (values['commands_nonfinite'], values['commands_clamped']) == (2, 2)
-    assert (values['commands_unmatched'], values['commands_late']) == (1, 1)
+    assert (values['unmatched_commands'], values['stale_commands']) == (1, 1)
     assert [f.voltage_mv for f in rig.commands()[before:]] == [4000, -4000]
 
 

@@ -1,0 +1,89 @@
+"""SampleSync: one answer per sample, never a mix of two stamps, repeats, timeouts."""
+from pneumatic_controllers.sample_sync import SampleSync
+
+MS = 1_000_000
+
+
+def everything(stamp):
+    return True
+
+
+def offer_all(sync, stamp, y, now=0.0, order=('state', 'p1', 'p2')):
+    values = {'state': (y, 0.0), 'p1': 3e5 + y, 'p2': 2e5 + y}
+    return [sync.offer(stamp, part, values[part], now) for part in order]
+
+
+def test_parts_of_interleaved_samples_are_never_mixed():
+    sync = SampleSync(sync_timeout=0.002, restart_gap=0.05)
+    sync.offer(1 * MS, 'p2', 2e5 + 1, 0.0)
+    sync.offer(2 * MS, 'state', (2.0, 0.0), 0.0)
+    sync.offer(1 * MS, 'state', (1.0, 0.0), 0.0)
+    assert sync.take_ready(everything) == []        # neither sample is complete
+    sync.offer(2 * MS, 'p1', 3e5 + 2, 0.0)
+    sync.offer(1 * MS, 'p1', 3e5 + 1, 0.0)
+    ready = sync.take_ready(everything)
+    assert ready == [(1 * MS, {'state': (1.0, 0.0), 'p1': 3e5 + 1, 'p2': 2e5 + 1})]
+    sync.answered(1 * MS, 0.5)
+    sync.offer(2 * MS, 'p2', 2e5 + 2, 0.0)
+    assert sync.take_ready(everything) == [
+        (2 * MS, {'state': (2.0, 0.0), 'p1': 3e5 + 2, 'p2': 2e5 + 2})]
+
+
+def test_a_sample_waits_for_the_reference():
+    sync = SampleSync(0.002, 0.05)
+    offer_all(sync, 5 * MS, 0.1)
+    assert sync.take_ready(lambda stamp: stamp < 5 * MS) == []
+    assert sync.waiting() == [5 * MS]
+    assert [s for s, _ in sync.take_ready(everything)] == [5 * MS]
+
+
+def test_a_repeated_sample_returns_the_cached_command_once_per_state_part():
+    sync = SampleSync(0.002, 0.05)
+    offer_all(sync, 0, 0.25)
+    sync.take_ready(everything)
+    sync.answered(0, 1.25)
+    events = offer_all(sync, 0, 0.25, order=('p1', 'state', 'p2'))
+    assert events == [(None, None), ('repeat', 1.25), (None, None)]
+    assert sync.take_ready(everything) == []        # not handed out again
+    assert sync.counters.repeats == 1
+
+
+def test_an_incomplete_sample_times_out_only_when_a_newer_one_arrives():
+    sync = SampleSync(sync_timeout=0.002, restart_gap=0.05)
+    sync.offer(1 * MS, 'state', (1.0, 0.0), now=0.0)
+    sync.offer(1 * MS, 'p1', 3e5, now=0.0)
+    assert sync.expire(now=1.0) == 0                # lockstep: nothing newer, keep waiting
+    sync.offer(2 * MS, 'state', (2.0, 0.0), now=1.0)
+    assert sync.expire(now=1.001) == 1              # realtime: the plant moved on
+    assert sync.waiting() == [2 * MS]
+    assert sync.counters.sync_timeouts == 1
+
+
+def test_answering_a_newer_sample_supersedes_older_waiting_ones():
+    sync = SampleSync(0.002, 0.05)
+    sync.offer(1 * MS, 'state', (1.0, 0.0), 0.0)     # never completes
+    offer_all(sync, 2 * MS, 2.0)
+    assert [s for s, _ in sync.take_ready(everything)] == [2 * MS]
+    sync.answered(2 * MS, 0.0)
+    assert sync.waiting() == [] and sync.counters.superseded == 1
+    sync.offer(1 * MS, 'p1', 3e5, 0.0)               # a straggler of the dropped sample
+    assert sync.counters.late == 1 and sync.waiting() == []
+
+
+def test_stamps_jumping_back_mean_a_restart():
+    sync = SampleSync(0.002, restart_gap=0.05)
+    offer_all(sync, 900 * MS, 1.0)
+    sync.take_ready(everything)
+    sync.answered(900 * MS, 2.0)
+    assert offer_all(sync, 0, 0.25)[0] == ('restart', None)
+    assert sync.last_answered is None
+    assert [s for s, _ in sync.take_ready(everything)] == [0]
+    assert sync.counters.restarts == 1
+
+
+def test_the_number_of_waiting_samples_is_bounded():
+    sync = SampleSync(0.002, 0.05, max_waiting=3)
+    for k in range(5):
+        offer_all(sync, k * MS, float(k))
+    assert sync.waiting() == [2 * MS, 3 * MS, 4 * MS]
+    assert sync.counters.overflow == 2

@@ -1,0 +1,248 @@
+"""evaluator_node over real topics: nothing lost, the bag closes, online index = offline."""
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from pneumatic_eval import bag_reader
+from pneumatic_eval.processes import executable
+from pneumatic_plant import interfaces
+
+pytestmark = pytest.mark.ros
+
+
+class Diagnostics:
+    """The latest key-values of every status on /diagnostics, by status-name prefix."""
+
+    def __init__(self, ros):
+        self.latest = {}
+        ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+                                     self._on_array, 50)
+
+    def _on_array(self, msg):
+        for status in msg.status:
+            self.latest[status.name.split(':')[0]] = {kv.key: kv.value for kv in status.values}
+
+    def value(self, node, key, default=None):
+        return self.latest.get(node, {}).get(key, default)
+
+
+def recorded_counts(bag):
+    """{topic: messages} as rosbags reads them, deserializing every message."""
+    counts = {}
+    with AnyReader([Path(bag)]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    return counts
+
+
+def analyze_json(bag, tmp_path):
+    out = tmp_path / 'analyze.json'
+    result = subprocess.run([executable('pneumatic_eval', 'analyze'), str(bag), '--json',
+                             str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return json.loads(out.read_text())[0]
+
+
+def clock_values(bag):
+    """The /clock values (ns) the bag recorded, in order."""
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic == '/clock']
+        return np.array([reader.deserialize(raw, c.msgtype).clock.sec * 1_000_000_000
+                         + reader.deserialize(raw, c.msgtype).clock.nanosec
+                         for c, _, raw in reader.messages(connections=connections)])
+
+
+def plant_reports(bag):
+    """(samples_published, sample stamp ns) of each plant_node report the bag recorded."""
+    reports = []
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic == '/diagnostics']
+        for connection, _, raw in reader.messages(connections=connections):
+            for status in reader.deserialize(raw, connection.msgtype).status:
+                if status.name.startswith('plant_node'):
+                    values = {kv.key: kv.value for kv in status.values}
+                    reports.append((int(values['samples_published']),
+                                    round(float(values['sample_time_s']) * 1e9)))
+    return reports
+
+
+def assert_nothing_lost_between_reports(bag, reports):
+    """Between the first and the last plant report in the bag, the samples the plant says it
+    published are the samples the bag holds, on each of the three sample topics. (Before
+    the first report the evaluator may not yet have matched the plant's publishers.)"""
+    assert len(reports) >= 3, reports
+    (first, first_ns), (last, last_ns) = reports[0], reports[-1]
+    trial = bag_reader.read_bag(bag).trial
+    for name, stamps in (('state', trial.state.stamp_ns),
+                         ('chamber_1', trial.pressure_1.stamp_ns),
+                         ('chamber_2', trial.pressure_2.stamp_ns)):
+        inside = int(np.sum((stamps > first_ns) & (stamps <= last_ns)))
+        assert inside == last - first, (name, inside, last - first)
+    return last - first
+
+
+def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch, tmp_path):
+    bag = tmp_path / 'lockstep'
+    sim_time = ('-p', 'use_sim_time:=true')
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'duration:=1.0', *sim_time)
+    launch('pneumatic_controllers', 'pid_node', '--ros-args')
+    launch('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
+    # No re-sends (a re-sent sample repeats a stamp): each sample is published once.
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
+                   '-p', 'duration:=1.0', '-p', 'lockstep_subscribers:=2',
+                   '-p', 'diagnostics_period:=0.1', '-p', 'lockstep_resend_period:=5.0')
+    # The evaluator ends the trial by itself at 1 s of sample time, as the plant does.
+    assert evaluator.wait(timeout=120) == 0, evaluator.output()
+    assert plant.wait(timeout=30) == 0, plant.output()
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['end_reason'] == 'duration reached'
+    counts = recorded_counts(bag)          # rosbags deserializes every message
+    assert counts == report['recorded_messages']
+    assert_nothing_lost_between_reports(bag, plant_reports(bag))
+    # The plant starts once the evaluator subscribes to state: every sample of the trial,
+    # 0 to 1 s on the 1 ms grid, is in the bag once. (The other topics may match a little
+    # later; from their first message on, nothing is missing either.)
+    grid = np.arange(1001) * 1_000_000
+    recording = bag_reader.read_bag(bag)
+    assert np.array_equal(recording.trial.state.stamp_ns, grid)
+    for name, samples in (('chamber_1', recording.trial.pressure_1),
+                          ('chamber_2', recording.trial.pressure_2),
+                          ('command', recording.trial.command)):
+        stamps = np.unique(samples.stamp_ns)
+        assert np.array_equal(stamps, grid[grid >= stamps[0]]), name
+    clock = clock_values(bag)
+    assert np.array_equal(clock, grid[grid >= clock[0]]) and counts['/clock'] == clock.size
+    # The index the node computed online is the one analyze computes from the bag.
+    offline = analyze_json(bag, tmp_path)
+    assert report['metrics'] == offline['metrics']
+    assert report['metrics']['samples'] == 1001
+    assert report['metrics']['unmatched_command'] == 0
+    assert 0.0 < report['metrics']['I_eu'] < 0.1
+
+
+def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
+    bag = tmp_path / 'realtime'
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}')
+    launch('pneumatic_controllers', 'pid_node', '--ros-args')
+    launch('pneumatic_controllers', 'reference_node', '--ros-args')
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'duration:=4.0',
+                   '-p', 'diagnostics_period:=0.25')
+    assert plant.wait(timeout=60) == 0, plant.output()
+    assert evaluator.stop(signal.SIGINT) == 0, evaluator.output()
+    assert assert_nothing_lost_between_reports(bag, plant_reports(bag)) > 1000
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['metrics'] == analyze_json(bag, tmp_path)['metrics']
+
+
+def _sample_publishers(ros):
+    qos = interfaces.sample_publisher_qos()
+    node = ros.node
+    return (node.create_publisher(JointState, interfaces.STATE_TOPIC, qos),
+            node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos),
+            node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                  interfaces.reference_qos()))
+
+
+def _publish(ros, publishers, diagnostics, first, last):
+    """Samples first..last-1 (1 ms apart) with their commands, and a reference covering
+    them; waits until the evaluator reports having recorded them."""
+    state_pub, command_pub, reference_pub = publishers
+    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    interfaces.set_stamp(reference.header.stamp, first * 1_000_000)
+    for k in range(last - first):
+        point = JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
+                                     effort=[0.0])
+        point.time_from_start.nanosec = k * 1_000_000
+        reference.points.append(point)
+    reference_pub.publish(reference)
+    for k in range(first, last):
+        state = JointState(name=[interfaces.JOINT_NAME], position=[0.25 + 1e-3 * (k % 2)],
+                           velocity=[0.0], effort=[0.0])
+        interfaces.set_stamp(state.header.stamp, k * 1_000_000)
+        command = JointState(name=[interfaces.VALVE_NAME], effort=[1.0])
+        command.header.stamp = state.header.stamp
+        state_pub.publish(state)
+        command_pub.publish(command)
+    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /valve/command')
+                          == str(last), timeout=30), diagnostics.latest
+
+
+def _matched(ros, publishers):
+    return ros.spin_until(lambda: all(p.get_subscription_count() for p in publishers), 30)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_signal_closes_the_bag_with_its_summary_and_report(ros, launch, tmp_path, sig):
+    bag = tmp_path / 'signal'
+    diagnostics = Diagnostics(ros)
+    publishers = _sample_publishers(ros)
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'metrics_period:=0.1')
+    assert _matched(ros, publishers), evaluator.output()
+    _publish(ros, publishers, diagnostics, 0, 300)
+    assert evaluator.stop(sig) == 0, evaluator.output()
+    with open(bag / 'signal_0.mcap', 'rb') as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert summary is not None and summary.statistics.message_count >= 601
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['end_reason'] == 'stopped'
+    assert report['metrics']['samples'] == 300 and report['metrics']['unmatched_command'] == 0
+    assert report['metrics']['max_abs_error_m'] == pytest.approx(1e-3)
+    assert (bag / 'metadata.yaml').is_file()
+
+
+def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
+    bag = tmp_path / 'timed'
+    diagnostics = Diagnostics(ros)
+    publishers = _sample_publishers(ros)
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'duration:=0.2', '-p', 'metrics_period:=0.1')
+    assert _matched(ros, publishers), evaluator.output()
+    _publish(ros, publishers, diagnostics, 0, 150)
+    assert evaluator.poll() is None          # 149 ms of samples: not yet
+    state_pub, command_pub, reference_pub = publishers
+    try:
+        _publish(ros, publishers, diagnostics, 150, 400)
+    except AssertionError:
+        pass                                  # it stops recording once the trial is over
+    assert evaluator.wait(timeout=30) == 0, evaluator.output()
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['end_reason'] == 'duration reached'
+    stamps = bag_reader.read_bag(bag).trial.state.stamp_ns
+    assert stamps[0] == 0 and stamps[-1] >= 200_000_000 and stamps.size < 300
+
+
+@pytest.mark.parametrize('override, name', [
+    ('compression:=gzip', 'compression'),
+    ('metrics_period:=0.0', 'metrics_period'),
+])
+def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', override)
+    assert evaluator.wait(timeout=30) == 2
+    assert f'"{name}"' in evaluator.output()
+
+
+def test_existing_bag_is_not_overwritten(launch, tmp_path):
+    (tmp_path / 'taken').mkdir()
+    (tmp_path / 'taken' / 'keep.txt').write_text('mine')
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args',
+                       '-p', f'output:={tmp_path / "taken"}')
+    assert evaluator.wait(timeout=30) == 2
+    assert '"output"' in evaluator.output() and 'not empty' in evaluator.output()
+    assert (tmp_path / 'taken' / 'keep.txt').read_text() == 'mine'
+
+
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-v']))
