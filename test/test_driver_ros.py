@@ -199,13 +199,14 @@ class Topics:
 
 
 class Rig:
-    """Emulator, proxy and driver on fresh loopback ports."""
+    """Emulator, proxy (unless ``proxy`` is False: a direct link) and driver on fresh
+    loopback ports."""
 
     def __init__(self, ros, launch, driver_args=(), emulator_args=(), rate_hz=RATE_HZ,
-                 pressures=False):
+                 pressures=False, proxy=True):
         driver_port, emulator_port = free_ports(2)
-        self.proxy = LinkProxy(driver_port, emulator_port)
-        to_driver, to_emulator = self.proxy.ports
+        self.proxy = LinkProxy(driver_port, emulator_port) if proxy else None
+        to_driver, to_emulator = self.proxy.ports if proxy else (emulator_port, driver_port)
         self.emulator = launch('pneumatic_plant', 'device_emulator',
                                '--local-port', str(emulator_port),
                                '--host-port', str(to_emulator),
@@ -247,7 +248,8 @@ class Rig:
                   f'the piston at {target} m')
 
     def close(self):
-        self.proxy.close()
+        if self.proxy is not None:
+            self.proxy.close()
 
 
 @pytest.fixture
@@ -311,12 +313,14 @@ def test_closed_loop_through_the_hardware_path(rig):
 
 
 def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
-    r = rig()
+    """smc_node + reference_node with their default parameters, on a direct link (no proxy:
+    what the device applies is read from the driver's /diagnostics, as the device reports it)."""
+    r = rig(proxy=False)
     r.start()
-    topics, proxy = r.topics, r.proxy
+    topics = r.topics
     launch('pneumatic_controllers', 'reference_node')
     smc = launch('pneumatic_controllers', 'smc_node')
-    r.wait(lambda: any(c.voltage_mv for _, c in proxy.commands), START_TIMEOUT,
+    r.wait(lambda: topics.counter('sent_command') > 0, START_TIMEOUT,
            'the first command of smc_node')
     t0 = time.monotonic()
     r.wait(lambda: topics.received_at[max(topics.received_at)] - t0 > 4.0, 30, '4 s of loop')
@@ -328,34 +332,42 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     error = y - np.interp(stamps, ref_t, ref_y)
     rms, peak = float(np.sqrt(np.mean(error ** 2))), float(np.max(np.abs(error)))
     median = float(np.median(np.abs(error)))
+    values = topics.diagnostics[2]
     print(f'\nsmc_node through driver_node + device_emulator: {len(stamps)} samples, '
           f'RMS error {rms * 1e3:.2f} mm, median |error| {median * 1e3:.2f} mm, max '
-          f'{peak * 1e3:.2f} mm, stroke used {(y.max() - y.min()) * 1e3:.0f} mm')
+          f'{peak * 1e3:.2f} mm, stroke used {(y.max() - y.min()) * 1e3:.0f} mm; command '
+          f'echo p50 {float(values["command_echo_p50_s"]) * 1e3:.1f} ms, p99 '
+          f'{float(values["command_echo_p99_s"]) * 1e3:.1f} ms')
     # It follows the 0.3 m peak-to-peak sine. Offline at 250 Hz the RMS error is 0.8 mm; at
     # rest (open loop) the median |error| is 106 mm. The bound only asks for a closed loop:
     # on a loaded machine a stall of the processes throws the piston off for a while
-    # (measured RMS 7-80 mm at load 4-5 on 2 cores), hence the median.
+    # (measured RMS 4-15 mm for plant_node + smc_node at load 4-5 on 2 cores), hence the
+    # median.
     assert y.max() - y.min() > 0.2
     assert median < 0.01
+    assert values['velocity_source'] == 'device' and int(values['unmatched_commands']) == 0
     # The controller dies: the driver's command timeout zeroes the valve (enabled, so the
     # device watchdog does not trip) and says so once.
     warnings = r.driver.output().count('no valve command for')
-    t_kill = time.monotonic()
+    keepalives = topics.counter('sent_keepalive')
     smc.stop(signal.SIGKILL)
-    r.wait(lambda: (lambda c: len(c) > 20 and all(f.voltage_mv == 0 and f.enabled
-                                                   for f in c[-20:]))(proxy.since(t_kill)[1]),
-           what='keep-alive 0 V frames')
-    r.wait(lambda: (lambda s: len(s) > 20 and all(f.applied_voltage_mv == 0 for f in s[-20:]))(
-        proxy.since(t_kill)[0]), what='the valve at 0 V')
-    sensors = proxy.since(t_kill)[0]
-    assert not any(f.status & SensorStatus.WATCHDOG_TRIPPED for f in sensors)
-    zero_at = next(t for t, f in proxy.sensors if t > t_kill and f.applied_voltage_mv == 0)
+    t_kill = time.monotonic()
+
+    def device_at_zero():
+        values = topics.diagnostics[2]
+        return (topics.diagnostics_at > t_kill + 0.5 and float(values['device_voltage']) == 0.0
+                and values['device_enabled'] == 'True' and values['output_enabled'] == 'True'
+                and int(values['sent_keepalive']) > keepalives + 50)
+
+    r.wait(device_at_zero, what='keep-alive 0 V frames applied by the device')
+    values = topics.diagnostics[2]
+    assert values['device_watchdog_tripped'] == 'False'
+    assert int(values['device_watchdog_trips']) == 0
+    assert int(values['command_timeouts']) >= 1
     r.wait(lambda: r.driver.output().count('no valve command for') > warnings,
            what='the warning')
-    r.wait(lambda: len(proxy.since(zero_at + 0.3)[1]) > 50, what='more keep-alives')
-    assert r.driver.output().count('no valve command for') == warnings + 1   # warned once
-    print(f'controller killed: valve at 0 V after {(zero_at - t_kill) * 1e3:.0f} ms '
-          f'(command_timeout {COMMAND_TIMEOUT * 1e3:.0f} ms)')
+    r.wait_counter_steady('command_timeouts')               # one timeout, warned once
+    assert r.driver.output().count('no valve command for') == warnings + 1
 
 
 # -- faults ------------------------------------------------------------------------------

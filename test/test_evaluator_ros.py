@@ -64,7 +64,7 @@ def clock_values(bag):
 
 
 def plant_reports(bag):
-    """(samples_published, sample stamp ns) of each plant_node report the bag recorded."""
+    """(samples_published, sample_time_s) of each plant_node report the bag recorded."""
     reports = []
     with AnyReader([Path(bag)]) as reader:
         connections = [c for c in reader.connections if c.topic == '/diagnostics']
@@ -73,17 +73,30 @@ def plant_reports(bag):
                 if status.name.startswith('plant_node'):
                     values = {kv.key: kv.value for kv in status.values}
                     reports.append((int(values['samples_published']),
-                                    round(float(values['sample_time_s']) * 1e9)))
+                                    float(values['sample_time_s'])))
     return reports
 
 
 def assert_nothing_lost_between_reports(bag, reports):
     """Between the first and the last plant report in the bag, the samples the plant says it
     published are the samples the bag holds, on each of the three sample topics. (Before
-    the first report the evaluator may not yet have matched the plant's publishers.)"""
+    the first report the evaluator may not yet have matched the plant's publishers.) For
+    the realtime plant, which publishes each sample once."""
     assert len(reports) >= 3, reports
-    (first, first_ns), (last, last_ns) = reports[0], reports[-1]
     trial = bag_reader.read_bag(bag).trial
+    grid = np.unique(trial.state.stamp_ns)
+
+    def stamp(published, seconds):
+        """The stamp of the report's last sample: the recorded stamp nearest to
+        sample_time_s (a float of about 0.2 us resolution at today's epoch)."""
+        if published == 0:
+            return -1
+        nearest = grid[np.argmin(np.abs(grid - round(seconds * 1e9)))]
+        assert abs(nearest - seconds * 1e9) < 0.5e6, (nearest, seconds)
+        return nearest
+
+    (first, first_s), (last, last_s) = reports[0], reports[-1]
+    first_ns, last_ns = stamp(first, first_s), stamp(last, last_s)
     for name, stamps in (('state', trial.state.stamp_ns),
                          ('chamber_1', trial.pressure_1.stamp_ns),
                          ('chamber_2', trial.pressure_2.stamp_ns)):
@@ -99,10 +112,9 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
                        '-p', 'duration:=1.0', *sim_time)
     launch('pneumatic_controllers', 'pid_node', '--ros-args')
     launch('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
-    # No re-sends (a re-sent sample repeats a stamp): each sample is published once.
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
                    '-p', 'duration:=1.0', '-p', 'lockstep_subscribers:=2',
-                   '-p', 'diagnostics_period:=0.1', '-p', 'lockstep_resend_period:=5.0')
+                   '-p', 'diagnostics_period:=0.1')
     # The evaluator ends the trial by itself at 1 s of sample time, as the plant does.
     assert evaluator.wait(timeout=120) == 0, evaluator.output()
     assert plant.wait(timeout=30) == 0, plant.output()
@@ -110,20 +122,31 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
     assert report['end_reason'] == 'duration reached'
     counts = recorded_counts(bag)          # rosbags deserializes every message
     assert counts == report['recorded_messages']
-    assert_nothing_lost_between_reports(bag, plant_reports(bag))
     # The plant starts once the evaluator subscribes to state: every sample of the trial,
-    # 0 to 1 s on the 1 ms grid, is in the bag once. (The other topics may match a little
-    # later; from their first message on, nothing is missing either.)
+    # 0 to 1 s on the 1 ms grid, is in the bag. (The other topics may match a little later;
+    # from their first message on, nothing is missing either.)
     grid = np.arange(1001) * 1_000_000
     recording = bag_reader.read_bag(bag)
-    assert np.array_equal(recording.trial.state.stamp_ns, grid)
-    for name, samples in (('chamber_1', recording.trial.pressure_1),
-                          ('chamber_2', recording.trial.pressure_2),
-                          ('command', recording.trial.command)):
-        stamps = np.unique(samples.stamp_ns)
-        assert np.array_equal(stamps, grid[grid >= stamps[0]]), name
-    clock = clock_values(bag)
-    assert np.array_equal(clock, grid[grid >= clock[0]]) and counts['/clock'] == clock.size
+    assert np.array_equal(np.unique(recording.trial.state.stamp_ns), grid)
+    per_stamp = {'/clock': clock_values(bag)}
+    for topic, samples in (('/state', recording.trial.state),
+                           ('/chamber_1/pressure', recording.trial.pressure_1),
+                           ('/chamber_2/pressure', recording.trial.pressure_2),
+                           ('/valve/command', recording.trial.command)):
+        per_stamp[topic] = samples.stamp_ns
+    for topic, stamps in per_stamp.items():
+        assert np.array_equal(np.unique(stamps), grid[grid >= stamps.min()]), topic
+    # The plant publishes clock, state and both pressures of a sample together, a re-sent
+    # sample too: once all four matched, each stamp is recorded as often on every one.
+    start = max(per_stamp[t].min() for t in ('/clock', '/chamber_1/pressure',
+                                              '/chamber_2/pressure'))
+    multiplicity = {t: np.unique(per_stamp[t][per_stamp[t] >= start], return_counts=True)[1]
+                    for t in ('/clock', '/state', '/chamber_1/pressure', '/chamber_2/pressure')}
+    for topic, counted in multiplicity.items():
+        assert np.array_equal(counted, multiplicity['/state']), topic
+    final = [published for published, seconds in plant_reports(bag) if seconds == 1.0]
+    if final:        # the plant's last report, sent as it stops, made it into the bag
+        assert max(final) == counts['/state']
     # The index the node computed online is the one analyze computes from the bag.
     offline = analyze_json(bag, tmp_path)
     assert report['metrics'] == offline['metrics']

@@ -168,8 +168,11 @@ class EvaluatorNode(Node):
     def _channel(self, role):
         if role not in self._channels:
             topic = self._topics[role]
-            offered = [QosProfile.from_rclpy(info.qos_profile)
-                       for info in self.get_publishers_info_by_topic(topic)]
+            try:
+                offered = [QosProfile.from_rclpy(info.qos_profile)
+                           for info in self.get_publishers_info_by_topic(topic)]
+            except Exception:  # noqa: BLE001 - rcl fails once Ctrl-C shut the context down
+                offered = []
             self._channels[role] = self.recorder.add_topic(
                 topic, interfaces.TOPIC_TYPES[STREAMS[role][0]],
                 offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
@@ -304,6 +307,8 @@ class EvaluatorNode(Node):
         self._publish_metrics(evaluation.metrics)
 
     def _publish_metrics(self, m):
+        if not self.context.ok():
+            return
         values = {'I(e,u)': m.I_eu, 'rms_error_m': m.rms_error_m,
                   'max_abs_error_m': m.max_abs_error_m,
                   'steady_max_abs_error_m': m.steady_max_abs_error_m,
@@ -315,12 +320,15 @@ class EvaluatorNode(Node):
                   'undecodable_messages': self.undecodable, 'bag': str(self.recorder.directory)}
         values.update({f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())})
         problems = m.non_finite_position or m.non_finite_voltage or self.undecodable
-        self.diag_pub.publish(diagnostics.array(
-            self.get_clock().now().to_msg(),
-            diagnostics.status(f'{self.get_name()}: metrics',
-                               diagnostics.WARN if problems else diagnostics.OK,
-                               'NaN/inf or undecodable samples' if problems else 'recording',
-                               values)))
+        try:
+            self.diag_pub.publish(diagnostics.array(
+                self.get_clock().now().to_msg(),
+                diagnostics.status(f'{self.get_name()}: metrics',
+                                   diagnostics.WARN if problems else diagnostics.OK,
+                                   'NaN/inf or undecodable samples' if problems else 'recording',
+                                   values)))
+        except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
+            pass
 
     def report(self, evaluation):
         """The final report: metrics, counts and settings (written as report.json)."""
@@ -346,8 +354,7 @@ class EvaluatorNode(Node):
         try:
             evaluation = self.evaluate()
             report = self.report(evaluation)
-            if self.context.ok():
-                self._publish_metrics(evaluation.metrics)
+            self._publish_metrics(evaluation.metrics)
             path = self.recorder.directory / REPORT_NAME
             path.with_suffix('.tmp').write_text(json.dumps(_finite(report), indent=2) + '\n')
             path.with_suffix('.tmp').replace(path)

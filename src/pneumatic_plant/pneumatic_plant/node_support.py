@@ -120,7 +120,12 @@ def spin(executor, context):
     ``spin_once`` does; for the SingleThreadedExecutor the loop is what ``spin()`` does.
     """
     while context.ok():
-        executor.spin_once(timeout_sec=0.5)
+        try:
+            executor.spin_once(timeout_sec=0.5)
+        except (RuntimeError, ExternalShutdownException):
+            if context.ok():
+                raise
+            break  # the context shut down while the executor was waiting
 
 
 def run(node_class, args=None, executor_class=None):
