@@ -6,12 +6,15 @@ duration, and records state, reference and valve commands from the test process.
 ``-s`` to see the tracking figures.
 """
 import math
+import time
 
 import numpy as np
 import pytest
+import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -32,15 +35,21 @@ PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
 
 
 class LoopRecorder:
-    """Records, by stamp, the first command for each sample, the states and the reference."""
+    """Records, by stamp, the first command for each sample, the states and the reference.
+
+    A node of its own on rclpy's EventsExecutor: at the loop's pace (several thousand
+    messages a second) the harness' SingleThreadedExecutor falls so far behind that the
+    publishers' history (1000 messages) overflows and messages are lost.
+    """
 
     def __init__(self, ros):
-        self.ros = ros
+        self.node = node = rclpy.create_node('controller_test_recorder', context=ros.context)
+        self.executor = EventsExecutor(context=ros.context)
+        self.executor.add_node(node)
         self.commands, self.positions, self.pressures = {}, {}, ({}, {})
         self.command_count = 0
         self.reference = ReferenceBuffer()
         self.diagnostics = {}
-        node = ros.node
         qos = interfaces.recorder_subscriber_qos()
         self._subscriptions = [
             node.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command, qos),
@@ -54,6 +63,15 @@ class LoopRecorder:
             node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
                                      self._on_diagnostics, 10),
         ]
+
+    def spin_until(self, predicate, timeout):
+        """Serve this recorder until ``predicate()``; False if ``timeout`` s pass first."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
 
     def matched(self):
         """The controller's commands and the reference reach this recorder."""
@@ -81,18 +99,18 @@ class LoopRecorder:
             self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
 
     def close(self):
-        for subscription in self._subscriptions:
-            self.ros.node.destroy_subscription(subscription)
+        self.executor.shutdown(timeout_sec=0.0)
+        self.node.destroy_node()
 
 
 def run_lockstep(ros, launch, law, duration):
     """One lockstep trial of ``duration`` s; returns (recorder, [commands of stamps 0, 1 ms, ...])."""
     recorder = LoopRecorder(ros)
-    node = ros.node
+    node = recorder.node
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
                        '-p', 'use_sim_time:=true')
     controller = launch('pneumatic_controllers', law)
-    discovered = ros.spin_until(
+    discovered = recorder.spin_until(
         lambda: recorder.matched() and node.count_subscribers(interfaces.STATE_TOPIC) >= 2,
         timeout=60)  # state: ours and the controller's
     assert discovered, reference.output() + controller.output()
@@ -100,15 +118,16 @@ def run_lockstep(ros, launch, law, duration):
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
                    '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}')
     steps = round(duration * 1000)
-    done = ros.spin_until(lambda: len(recorder.commands) >= steps
+    done = recorder.spin_until(lambda: len(recorder.commands) >= steps
                           and len(recorder.positions) >= steps
                           and plant.process.poll() is not None, timeout=30 + 20 * duration)
-    assert done, (len(recorder.commands), plant.output(), controller.output())
     missing = [k for k in range(steps)
                if k * MS not in recorder.commands or k * MS not in recorder.positions]
-    assert not missing, f'no command recorded for samples {missing[:10]}...'
+    assert done and not missing, (
+        f'{len(recorder.commands)} commands, {len(recorder.positions)} states recorded; '
+        f'missing samples {missing[:5]}...{missing[-5:]}', plant.output(), controller.output())
     assert plant.wait(10) == 0, plant.output()
-    ros.spin_until(lambda: f'{law}: control' in recorder.diagnostics, timeout=5)
+    recorder.spin_until(lambda: f'{law}: control' in recorder.diagnostics, timeout=5)
     for process in (controller, reference):
         assert process.stop() == 0, process.output()
     recorder.close()

@@ -178,9 +178,9 @@ def _sample_publishers(ros):
                                   interfaces.reference_qos()))
 
 
-def _publish(ros, publishers, diagnostics, first, last):
+def _publish(publishers, first, last):
     """Samples first..last-1 (1 ms apart) with their commands, and a reference covering
-    them; waits until the evaluator reports having recorded them."""
+    them."""
     state_pub, command_pub, reference_pub = publishers
     reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
     interfaces.set_stamp(reference.header.stamp, first * 1_000_000)
@@ -198,8 +198,12 @@ def _publish(ros, publishers, diagnostics, first, last):
         command.header.stamp = state.header.stamp
         state_pub.publish(state)
         command_pub.publish(command)
+
+
+def _recorded(ros, diagnostics, count):
+    """Wait until the evaluator reports ``count`` commands recorded."""
     assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /valve/command')
-                          == str(last), timeout=30), diagnostics.latest
+                          == str(count), timeout=30), diagnostics.latest
 
 
 def _matched(ros, publishers):
@@ -214,7 +218,8 @@ def test_signal_closes_the_bag_with_its_summary_and_report(ros, launch, tmp_path
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
-    _publish(ros, publishers, diagnostics, 0, 300)
+    _publish(publishers, 0, 300)
+    _recorded(ros, diagnostics, 300)
     assert evaluator.stop(sig) == 0, evaluator.output()
     with open(bag / 'signal_0.mcap', 'rb') as f:
         summary = make_reader(f, validate_crcs=True).get_summary()
@@ -233,13 +238,10 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'duration:=0.2', '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
-    _publish(ros, publishers, diagnostics, 0, 150)
+    _publish(publishers, 0, 150)
+    _recorded(ros, diagnostics, 150)
     assert evaluator.poll() is None          # 149 ms of samples: not yet
-    state_pub, command_pub, reference_pub = publishers
-    try:
-        _publish(ros, publishers, diagnostics, 150, 400)
-    except AssertionError:
-        pass                                  # it stops recording once the trial is over
+    _publish(publishers, 150, 400)           # it stops recording at 200 ms
     assert evaluator.wait(timeout=30) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['end_reason'] == 'duration reached'

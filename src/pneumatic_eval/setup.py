@@ -23,6 +23,7 @@ setup(
             'evaluator_node = pneumatic_eval.evaluator_node:main',
             'analyze = pneumatic_eval.analyze:main',
             'compare = pneumatic_eval.compare:main',
+            'bench = pneumatic_eval.bench:main',
         ],
     },
 )

@@ -111,7 +111,8 @@ class ControllerNode(Node):
 
         self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
                              velocity_estimated=0, stale_events=0, memory_resets=0,
-                             references_received=0, references_rejected=0,
+                             waits_for_reference=0, references_received=0,
+                             references_rejected=0,
                              malformed_messages=0)
         self._last_stamp = None
         self._last_sample_wall = None
@@ -203,8 +204,10 @@ class ControllerNode(Node):
         for stamp, parts in self.sync.take_ready(self.reference.covers):
             self._answer(stamp, parts)
         waiting = self.sync.waiting()
-        if waiting and not self.reference.covers(waiting[-1]) and self._waiting_logged is None:
+        if waiting and not self.reference.covers(waiting[-1]) and \
+                self._waiting_logged != waiting[-1]:
             self._waiting_logged = waiting[-1]
+            self.counters['waits_for_reference'] += 1
             self.get_logger().info(
                 f'sample at t = {waiting[-1] * 1e-9:.3f} s waits for a reference covering it',
                 throttle_duration_sec=5.0)

@@ -346,12 +346,14 @@ class _McapFile:
                     import lz4.frame
                     data = lz4.frame.decompress(raw)
                 else:
-                    return None, f'chunk at byte {chunk.offset}: unknown compression "{compression}"'
+                    return None, (f'chunk at byte {chunk.offset}: unknown compression '
+                                  f'"{compression}"')
             except Exception as exc:  # noqa: BLE001 - any codec error means a bad chunk
                 return None, f'chunk at byte {chunk.offset}: cannot decompress ({exc})'
             data = np.frombuffer(data, dtype=np.uint8)
         if data.size != uncompressed_size:
-            return None, f'chunk at byte {chunk.offset}: {data.size} bytes, expected {uncompressed_size}'
+            return None, (f'chunk at byte {chunk.offset}: {data.size} bytes, expected '
+                          f'{uncompressed_size}')
         if crc and zlib.crc32(data) != crc:
             return None, f'chunk at byte {chunk.offset}: CRC mismatch (damaged data)'
         return data, ''
@@ -497,7 +499,8 @@ class _Collector:
                                    cat(command, 'effort')))
         for log_ns, msg in self.parts['reference']:
             if interfaces.JOINT_NAME in msg.joint_names:
-                result.reference.append(ReferenceSegment(log_ns, *msg.joint(interfaces.JOINT_NAME)))
+                result.reference.append(
+                    ReferenceSegment(log_ns, *msg.joint(interfaces.JOINT_NAME)))
         return result
 
     def _pressure(self, role, logs, cat):

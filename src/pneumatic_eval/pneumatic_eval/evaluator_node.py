@@ -353,17 +353,20 @@ class EvaluatorNode(Node):
         self._finished = True
         try:
             evaluation = self.evaluate()
-            report = self.report(evaluation)
             self._publish_metrics(evaluation.metrics)
             path = self.recorder.directory / REPORT_NAME
-            path.with_suffix('.tmp').write_text(json.dumps(_finite(report), indent=2) + '\n')
+            text = json.dumps(_finite(self.report(evaluation)), indent=2) + '\n'
+            path.with_suffix('.tmp').write_text(text)
             path.with_suffix('.tmp').replace(path)
+            m = evaluation.metrics
+            summary = (f'{self.recorder.message_count} messages in {self.recorder.directory}; '
+                       f'I(e,u) = {m.I_eu:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
+                       f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+        except OSError as exc:
+            self.exit_code = 1
+            summary = f'cannot write {REPORT_NAME}: {exc.strerror}'
         finally:
-            self.recorder.close()
-        m = evaluation.metrics
-        summary = (f'{self.recorder.message_count} messages in {self.recorder.directory}; '
-                   f'I(e,u) = {m.I_eu:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
-                   f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+            self.recorder.close()          # the bag is closed whatever happened above
         if self.context.ok():
             self.get_logger().info(summary)
         else:       # after Ctrl-C the ROS logger can no longer publish

@@ -221,7 +221,8 @@ class BagRecorder:
         if self.closed:
             raise RecorderError(f'bag {self.directory} is closed')
         info = self._by_channel[channel_id]
-        publish = log_time_ns if publish_time_ns is None or publish_time_ns < 0 else publish_time_ns
+        publish = (log_time_ns if publish_time_ns is None or publish_time_ns < 0
+                   else publish_time_ns)
         self._writer.add_message(channel_id, log_time_ns, data, publish)
         info.message_count += 1
         self.message_count += 1

@@ -18,7 +18,8 @@ import zlib
 
 MAGIC = b'\x89MCAP0\r\n'
 
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+OP_CHUNK = 0x06
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 
@@ -144,7 +145,8 @@ class McapWriter:
         for channel_id, entries in sorted(self._chunk_indexes.items()):
             index_offsets[channel_id] = chunk_offset + len(chunk) + len(indexes)
             pairs = struct.pack(f'<{2 * len(entries)}Q', *(v for pair in entries for v in pair))
-            indexes += _record(OP_MESSAGE_INDEX, struct.pack('<HI', channel_id, len(pairs)) + pairs)
+            indexes += _record(OP_MESSAGE_INDEX,
+                               struct.pack('<HI', channel_id, len(pairs)) + pairs)
         self._write(chunk + indexes)          # one write: the chunk and its indexes
         offsets = b''.join(struct.pack('<HQ', c, o) for c, o in index_offsets.items())
         self._chunk_index_records.append(_record(OP_CHUNK_INDEX, struct.pack(
@@ -177,7 +179,8 @@ class McapWriter:
         self.flush_chunk()
         self._write(_record(OP_DATA_END, struct.pack('<I', 0)))
         summary_start = self._offset
-        counts = b''.join(struct.pack('<HQ', c, n) for c, n in sorted(self._channel_counts.items()))
+        counts = b''.join(struct.pack('<HQ', c, n)
+                          for c, n in sorted(self._channel_counts.items()))
         statistics = _record(OP_STATISTICS, struct.pack(
             '<QHIIII', self.message_count, len(self._schemas), len(self._channels), 0,
             len(self._metadata_indexes), self.chunk_count)

@@ -29,8 +29,9 @@ def main(argv=None):
         if not args.bag:
             started = time.perf_counter()
             recorder = synthetic.write_synthetic_bag(bag, duration_s=args.duration)
+            size_mb = recorder.path.stat().st_size / 1e6
             print(f'wrote {recorder.message_count} messages ({args.duration:g} s at 1 kHz) in '
-                  f'{time.perf_counter() - started:.1f} s: {recorder.path.stat().st_size / 1e6:.1f} MB')
+                  f'{time.perf_counter() - started:.1f} s: {size_mb:.1f} MB')
         try:
             result = benchmark_reader(bag, compare_rosbags=not args.no_rosbags)
         except BagError as exc:

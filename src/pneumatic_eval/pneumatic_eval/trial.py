@@ -1,9 +1,9 @@
 """A recorded trial as arrays, and its evaluation: the glue shared by node and analyze.
 
-The evaluator node fills a :class:`Trial` message by message while it records
-(:class:`TrialBuilder`); the bag reader fills one from a bag. :func:`evaluate` then does the same for both: sort the state
-samples by stamp (a sample re-sent in lockstep counts once), take the desired position at
-each stamp from the recorded reference through the controllers' own
+The evaluator node fills a :class:`Trial` while it records (:class:`TrialBuilder`); the
+bag reader fills one from a bag. :func:`evaluate` then does the same for both: sort the
+state samples by stamp (a sample re-sent in lockstep counts once), take the desired
+position at each stamp from the recorded reference through the controllers' own
 :class:`pneumatic_controllers.trajectory.ReferenceBuffer`, match each sample's command by
 stamp, and call :func:`pneumatic_eval.metrics.trial_metrics`. So the index the node reports
 and the one ``analyze`` computes from the bag are the same function of the same numbers.
@@ -127,21 +127,61 @@ def match_by_stamp(sample_stamps_ns, stamps_ns, values):
     return out, hit
 
 
+def _valid_segment(segment):
+    """What ReferenceBuffer.insert accepts: equal lengths, increasing stamps, finite values."""
+    t = np.asarray(segment.times_ns)
+    columns = (segment.y, segment.dy, segment.ddy, segment.dddy)
+    return (all(len(c) == t.size for c in columns) and bool(np.all(np.diff(t) > 0))
+            and all(bool(np.all(np.isfinite(c))) for c in columns))
+
+
 def reference_buffer(reference):
-    """A ReferenceBuffer holding the recorded reference messages, inserted in the order
-    they were received (as the controller's buffer got them).
+    """A ReferenceBuffer holding the recorded reference messages as if inserted one by one
+    in the order they were received (as the controller's buffer got them).
+
+    ReferenceBuffer.insert replaces the stored points inside the inserted span, so a
+    message's point survives exactly when no later message's span [first, last] covers
+    its stamp. The surviving points are found here in one pass from the last message
+    back, and inserted at once: the same buffer, without a Python loop over every point
+    of every message (tested against inserting one by one).
 
     :returns: (buffer, number of messages it rejected: unordered stamps, NaN/inf values).
     """
     from pneumatic_controllers.trajectory import ReferenceBuffer
 
-    buffer, rejected = ReferenceBuffer(), 0
-    for segment in reference:
-        try:
-            buffer.insert(segment.times_ns, segment.y, segment.dy, segment.ddy, segment.dddy)
-        except ValueError:
+    kept, rejected = [], 0
+    starts, ends = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)  # later spans
+    for segment in reversed(reference):
+        if len(segment.times_ns) == 0:
+            continue
+        if not _valid_segment(segment):
             rejected += 1
+            continue
+        t = np.asarray(segment.times_ns, dtype=np.int64)
+        # Covered by a later span: the last span starting at or before t ends at or after t.
+        k = np.searchsorted(starts, t, side='right') - 1
+        covered = (k >= 0) & (ends[np.maximum(k, 0)] >= t) if starts.size else (t < t)
+        if not covered.all():
+            keep = ~covered
+            kept.append((t[keep],) + tuple(np.asarray(c, dtype=float)[keep] for c in (
+                segment.y, segment.dy, segment.ddy, segment.dddy)))
+        starts, ends = _merge_span(starts, ends, int(t[0]), int(t[-1]))
+    buffer = ReferenceBuffer()
+    if kept:
+        columns = [np.concatenate(parts) for parts in zip(*kept)]
+        order = np.argsort(columns[0], kind='stable')
+        buffer.insert(*(c[order] for c in columns))
     return buffer, rejected
+
+
+def _merge_span(starts, ends, a, b):
+    """Add [a, b] to the sorted disjoint spans (starts, ends), merging overlaps."""
+    lo = np.searchsorted(ends, a, side='left')      # first span ending at or after a
+    hi = np.searchsorted(starts, b, side='right')   # spans starting after b stay
+    if lo < hi:
+        a, b = min(a, int(starts[lo])), max(b, int(ends[hi - 1]))
+    return (np.concatenate((starts[:lo], [a], starts[hi:])),
+            np.concatenate((ends[:lo], [b], ends[hi:])))
 
 
 def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STEADY_STATE_AFTER,

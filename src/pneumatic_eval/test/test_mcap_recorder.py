@@ -169,7 +169,8 @@ def test_metadata_yaml_is_rosbag2_version_9(recorded):
     assert topic['type_description_hash'] == msgdefs.type_hash(topic['type'])
     assert topic['offered_qos_profiles'][0]['history'] == 'keep_last'
     hashes = json.loads(msgdefs._share_file('sensor_msgs/msg/JointState', '.json').read_text())
-    assert msgdefs.type_hash('sensor_msgs/msg/JointState') == hashes['type_hashes'][0]['hash_string']
+    expected = hashes['type_hashes'][0]['hash_string']
+    assert msgdefs.type_hash('sensor_msgs/msg/JointState') == expected
 
 
 @pytest.mark.parametrize('compression', ['lz4', 'none'])

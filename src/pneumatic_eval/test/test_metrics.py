@@ -116,3 +116,31 @@ def test_evaluate_uses_the_reference_and_the_commands():
     assert builder.rejected_references == 1
     assert trial.reference_buffer([segment, rejected])[1] == 1
     assert Trial().state.stamp_ns.size == 0
+
+
+def test_reference_buffer_equals_inserting_one_by_one():
+    from pneumatic_controllers.trajectory import ReferenceBuffer
+    rng = np.random.default_rng(7)
+    segments = []
+    for m in range(300):
+        start = int(rng.integers(0, 2000)) * 1_000_000     # any order, overlapping
+        n = int(rng.integers(0, 40))
+        t = start + np.cumsum(rng.integers(1, 4, n)) * 1_000_000
+        values = [rng.normal(size=n) for _ in range(4)]
+        if m % 37 == 5 and n:
+            values[2][n // 2] = np.nan                      # rejected by insert
+        if m % 41 == 7 and n > 2:
+            t[1] = t[0]                                     # not increasing: rejected
+        segments.append(ReferenceSegment(m, t, *values))
+    expected, rejected = ReferenceBuffer(), 0
+    for s in segments:
+        try:
+            expected.insert(s.times_ns, s.y, s.dy, s.ddy, s.dddy)
+        except ValueError:
+            rejected += 1
+    buffer, counted = trial.reference_buffer(segments)
+    assert counted == rejected > 0
+    probe = np.arange(0, 2200 * 1_000_000, 250_000)
+    for got, want in zip(buffer.sample_many(probe), expected.sample_many(probe)):
+        assert np.array_equal(got, want, equal_nan=True)
+    assert len(buffer) == len(expected)

@@ -143,6 +143,14 @@ def run(node_class, args=None, executor_class=None):
         print(f'[FATAL] {name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    except Exception:
+        # Ctrl-C while the node was being built shuts the context down under it.
+        if rclpy.ok():
+            raise
+        return 0
     try:
         if executor_class is not None:
             executor = executor_class()

@@ -37,6 +37,29 @@ CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
 
 
+class MicrosecondHistogram:
+    """Counts of durations over the whole run in 1 us bins (ROS-free, O(1) per value).
+
+    Kept as {bin: count} (bin = whole microseconds, floor), so the bins in use cost memory
+    and a long stall gets its own bin; :meth:`text` is the form published on /diagnostics,
+    ``"us:count us:count ..."`` in increasing us, which ``bench`` parses and subtracts
+    between two snapshots to get the percentiles of any window.
+    """
+
+    def __init__(self):
+        self.counts = {}
+        self.total = 0
+
+    def add_ns(self, duration_ns):
+        key = duration_ns // 1000
+        counts = self.counts
+        counts[key] = counts.get(key, 0) + 1
+        self.total += 1
+
+    def text(self):
+        return ' '.join(f'{k}:{n}' for k, n in sorted(self.counts.items()))
+
+
 @dataclass(frozen=True)
 class PlantSettings:
     """The plant node's parameters (config/nodes.yaml ``plant_node``, config/axis.yaml)."""
@@ -147,6 +170,9 @@ class PlantNode(Node):
         self._answered_stamp = None     # stamp of the latest command received
         self.periods = PeriodStats()        # realtime: s between ticks
         self.latencies = PeriodStats()      # realtime: s from publishing sample k to its command
+        self.long_periods = 0               # realtime: ticks more than 2 periods apart
+        self.period_deviation = MicrosecondHistogram()   # |tick interval - period|
+        self.latency_histogram = MicrosecondHistogram()  # sample k published -> command k
         self._published_at = {}             # stamp -> monotonic ns when it was published
         self._last_tick_ns = None
         self._warned_timeout = False
@@ -245,7 +271,11 @@ class PlantNode(Node):
         """Advance the model to the last period boundary before ``now_mono`` and publish
         that sample; periods in between are skipped (counted), not published."""
         if self._last_tick_ns is not None:
-            self.periods.add((now_mono - self._last_tick_ns) * 1e-9)
+            interval = now_mono - self._last_tick_ns
+            self.periods.add(interval * 1e-9)
+            self.period_deviation.add_ns(abs(interval - self.period_ns))
+            if interval > 2 * self.period_ns:
+                self.long_periods += 1
         self._last_tick_ns = now_mono
         index = (now_mono - self._t0_mono) // self.period_ns
         if index <= self.sample_index:
@@ -321,6 +351,7 @@ class PlantNode(Node):
             published = self._published_at.get(stamp_ns)
             if published is not None:
                 self.latencies.add((now_mono - published) * 1e-9)
+                self.latency_histogram.add_ns(now_mono - published)
         self.guard.offer(voltage, now_s)
         self._answered_stamp = stamp_ns
         self._warned_timeout = False
@@ -346,6 +377,7 @@ class PlantNode(Node):
             'samples_published': self.samples_published,
             'sample_index': self.sample_index,
             'sample_time_s': (self.sample_stamp_ns or 0) * 1e-9,
+            'sample_stamp_ns': self.sample_stamp_ns or 0,
             'commands_received': counters.received,
             'commands_nonfinite': counters.nonfinite,
             'commands_clamped': counters.clamped,
@@ -360,6 +392,9 @@ class PlantNode(Node):
             'latency_p50_s': latency['p50'],
             'latency_p99_s': latency['p99'],
             'latency_max_s': latency['max'],
+            'long_periods': self.long_periods,
+            'period_deviation_histogram_us': self.period_deviation.text(),
+            'latency_histogram_us': self.latency_histogram.text(),
             'realtime_loop': self.settings.realtime_loop,
         }
         bad = counters.nonfinite or counters.timeouts or self.missed_periods
