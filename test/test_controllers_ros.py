@@ -14,7 +14,7 @@ import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
-from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -30,6 +30,7 @@ from pneumatic_controllers.trajectory import ReferenceBuffer
 pytestmark = pytest.mark.ros
 
 MS = 1_000_000
+TRIAL_HISTORY_DEPTH = 20000     # > every message of one topic in the longest trial here
 LAWS = {'pid_node': pid, 'fl_node': feedback_linearization, 'smc_node': sliding_mode}
 PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
 
@@ -37,20 +38,23 @@ PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
 class LoopRecorder:
     """Records, by stamp, the first command for each sample, the states and the reference.
 
-    A node of its own on rclpy's EventsExecutor: at the loop's pace (several thousand
-    messages a second) the harness' SingleThreadedExecutor falls so far behind that the
-    publishers' history (1000 messages) overflows and messages are lost.
+    At the loop's pace (several thousand messages a second) this Python subscriber falls
+    behind; with the contract's 1000-message histories the oldest messages were then lost.
+    Its reader histories are deep enough for a whole trial, so the middleware takes in and
+    acknowledges every message as it arrives and the callbacks catch up afterwards. (With
+    rclpy's EventsExecutor an occasional single message was still missing, so this uses
+    the SingleThreadedExecutor.)
     """
 
     def __init__(self, ros):
         self.node = node = rclpy.create_node('controller_test_recorder', context=ros.context)
-        self.executor = EventsExecutor(context=ros.context)
+        self.executor = SingleThreadedExecutor(context=ros.context)
         self.executor.add_node(node)
         self.commands, self.positions, self.pressures = {}, {}, ({}, {})
         self.command_count = 0
         self.reference = ReferenceBuffer()
         self.diagnostics = {}
-        qos = interfaces.recorder_subscriber_qos()
+        qos = interfaces.control_subscriber_qos(reliable=True, depth=TRIAL_HISTORY_DEPTH)
         self._subscriptions = [
             node.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command, qos),
             node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state, qos),
@@ -265,10 +269,13 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
         """Commands after the warm-up, without further repeats of sample 0."""
         return [c for c in plant.commands[answers:] if c[0] != 0]
 
-    # Samples 1 and 2 interleaved.
+    # Samples 1 and 2 interleaved; sample 2's last part only once 1 is answered (were 2
+    # complete first, 1 would be dropped as superseded: topics do not keep an order).
     for stamp, part in ((MS, 'state'), (2 * MS, 'p1'), (MS, 'p2'), (2 * MS, 'state'),
-                        (MS, 'p1'), (2 * MS, 'p2')):
+                        (MS, 'p1')):
         plant.publish(stamp, part, samples[stamp // MS])
+    assert ros.spin_until(lambda: len(new_commands()) >= 1, timeout=10), controller.output()
+    plant.publish(2 * MS, 'p2', samples[2])
     assert ros.spin_until(lambda: len(new_commands()) >= 2, timeout=10), controller.output()
     expected = [(MS, expect(MS, samples[1], 1e-3)), (2 * MS, expect(2 * MS, samples[2], 1e-3))]
     assert new_commands() == expected
@@ -287,10 +294,12 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     bad = (samples[4][0], samples[4][1], math.nan, samples[4][3])
     for part in ('state', 'p1', 'p2'):
         plant.publish(4 * MS, part, bad)
+    assert ros.spin_until(lambda: len(new_commands()) >= 5, timeout=10)
+    assert new_commands()[4] == (4 * MS, 0.0)
     for part in ('state', 'p1', 'p2'):
         plant.publish(5 * MS, part, samples[5])
     assert ros.spin_until(lambda: len(new_commands()) >= 6, timeout=10)
-    assert new_commands()[4:6] == [(4 * MS, 0.0), (5 * MS, expect(5 * MS, samples[5], 1e-3))]
+    assert new_commands()[5] == (5 * MS, expect(5 * MS, samples[5], 1e-3))
 
     # Terms: one JointState per sample (decimation 1), stamped with the sample.
     def terms_of(stamp):
@@ -371,3 +380,18 @@ def test_a_bad_parameter_stops_the_node_with_its_name(launch, package_node, args
     assert process.wait(30) == 2
     output = process.output()
     assert all(word in output for word in words), output
+
+
+def test_reference_node_in_realtime_publishes_on_the_system_clock_grid(ros, launch):
+    messages = []
+    subscription = ros.node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                                messages.append, interfaces.reference_qos())
+    reference = launch('pneumatic_controllers', 'reference_node')
+    assert ros.spin_until(lambda: len(messages) >= 2, timeout=60), reference.output()
+    assert subscription.get_publisher_count() == 1
+    stamps = [interfaces.stamp_to_ns(m.header.stamp) for m in messages[:2]]
+    assert all(stamp % MS == 0 for stamp in stamps)                 # the 1 ms grid
+    assert stamps[1] > stamps[0] > 10 ** 18         # system time (after 2001), not from 0
+    for msg in messages[:2]:
+        last = msg.points[-1].time_from_start
+        assert last.sec * 1_000_000_000 + last.nanosec >= 200 * MS    # the horizon

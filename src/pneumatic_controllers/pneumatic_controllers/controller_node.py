@@ -8,8 +8,9 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 
 * A re-sent sample (same stamp; lockstep) gets the cached command again, the law's memory
   untouched, so two lockstep runs give the same command sequence.
-* Realtime: a sample whose parts are not all in within ``controller.sync_timeout`` s is
-  skipped and counted.
+* A sample whose parts are not all in within ``controller.sync_timeout`` s (wall clock) is
+  skipped and counted once a newer sample has begun to arrive (realtime; in lockstep no
+  newer sample comes first, so a slow part only delays the answer).
 * No sample for ``controller.stale_timeout`` s (wall clock): 0 V is published once (stamped
   with the last answered sample) and the node waits. A gap of more than stale_timeout
   between consecutive sample stamps resets the law's memory (the loop was open).

@@ -54,7 +54,10 @@ from .controller import Controller, check_finite, check_output_limits, clamp
 
 def gains_from_poles(poles):
     """(k_a, k_v, k_y) of s^3 + k_a s^2 + k_v s + k_y = prod(s - pole), poles real < 0."""
-    poles = [float(p) for p in poles]
+    try:
+        poles = [float(p) for p in poles]
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'parameter "poles" = {poles!r}: must be 3 numbers') from exc
     if len(poles) != 3:
         raise ConfigError(f'parameter "poles" = {poles!r}: needs exactly 3 poles')
     if not all(math.isfinite(p) and p < 0.0 for p in poles):

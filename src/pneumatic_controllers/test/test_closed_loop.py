@@ -2,8 +2,6 @@
 
 Run with ``-s`` to see the tracking figures (docs/controllers.md quotes them).
 """
-from dataclasses import replace
-
 import numpy as np
 import pytest
 

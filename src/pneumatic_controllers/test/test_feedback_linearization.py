@@ -106,6 +106,7 @@ def test_invalid_input_gives_zero_volts(axis, gains):
 @pytest.mark.parametrize('change, name', [
     ({'poles': [-6.0, 100.0, -100.0]}, 'poles'),
     ({'poles': [-6.0, -100.0]}, 'poles'),
+    ({'poles': ['fast', -100.0, -100.0]}, 'poles'),
     ({'k_a': 206.0}, 'k_a'),
     ({'k_a': 1.0, 'k_v': 1.0, 'k_y': 5.0}, 'k_y'),
     ({'beta_min_fraction': 0.0}, 'beta_min_fraction'),

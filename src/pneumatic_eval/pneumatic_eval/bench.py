@@ -48,14 +48,24 @@ STARTUP_TIMEOUT_S = 60.0          # s for the nodes to come up and close the loo
 LOCKSTEP_TRIAL_S = 5.0            # s of simulated time: compare's default trial
 OFFLINE_SIM_S = 20.0              # s simulated by the offline loop
 
-#: The two realtime configurations: extra ``-p`` arguments per node role.
+#: The two realtime configurations: extra ``-p`` arguments per node role, and environment.
+#: "ours" is config/nodes.yaml (deadline loop, EventsExecutor; the plant publishes
+#: asynchronously in realtime) plus SCHED_FIFO and mlockall for the plant and the
+#: controller, which this machine permits (as root); the baseline is rclpy's plain way.
+REALTIME_OPTIONS = ['realtime_priority:={}', 'lock_memory:=true']
+PLANT_PRIORITY, CONTROLLER_PRIORITY = 80, 70
 CONFIGS = {
-    'ours': {'plant_node': [], 'controller': [], 'reference_node': [], 'evaluator_node': []},
+    'ours': {
+        'plant_node': [o.format(PLANT_PRIORITY) for o in REALTIME_OPTIONS],
+        'controller': [o.format(CONTROLLER_PRIORITY) for o in REALTIME_OPTIONS],
+        'reference_node': [], 'evaluator_node': [], 'env': {},
+    },
     'baseline': {
         'plant_node': ['realtime_loop:=timer', 'executor:=single_threaded'],
         'controller': ['executor:=single_threaded'],
         'reference_node': ['executor:=single_threaded'],
         'evaluator_node': ['executor:=single_threaded'],
+        'env': {'RMW_FASTRTPS_PUBLICATION_MODE': 'SYNCHRONOUS'},   # rmw_fastrtps' default
     },
 }
 
@@ -107,11 +117,12 @@ def histogram_difference(later, earlier):
     return {k: n for k, n in difference.items() if n}
 
 
-def histogram_percentiles(histogram):
-    """{'p50', 'p99', 'max', 'count'} in us of a {bin_us: count} histogram of 1 us bins.
+def histogram_percentiles(histogram, bin_width=lambda us: 1):
+    """{'p50', 'p99', 'max', 'count'} in us of a {bin lower edge us: count} histogram.
 
     A percentile is the lower edge of the bin holding that rank (the nearest-rank
-    definition), so it is exact to the bin width; max is the highest bin's upper edge."""
+    definition), so it is exact to the bin width (plant_node's: 1 us below 100 us, 10 us
+    below 1 ms, 100 us below 10 ms); max is the highest bin's upper edge."""
     if not histogram:
         return {'p50': math.nan, 'p99': math.nan, 'max': math.nan, 'count': 0}
     keys = np.array(sorted(histogram), dtype=np.int64)
@@ -122,7 +133,9 @@ def histogram_percentiles(histogram):
     def rank(q):
         return float(keys[np.searchsorted(cumulative, max(1, math.ceil(q * total)))])
 
-    return {'p50': rank(0.50), 'p99': rank(0.99), 'max': float(keys[-1] + 1), 'count': total}
+    top = int(keys[-1])
+    return {'p50': rank(0.50), 'p99': rank(0.99), 'max': float(top + bin_width(top)),
+            'count': total}
 
 
 def count_over(histogram, threshold_us):
@@ -321,16 +334,19 @@ def _check_alive(processes):
                              f'see {process.log_path}')
 
 
-def _start(group, role, package, name, args, profile_dir):
-    """Start a node; under cProfile (``python -m cProfile -o DIR/<config>_<role>.prof``)
-    when ``profile_dir`` is given."""
-    if profile_dir is None:
-        return group.start(package, name, *args, log_name=role)
+def _start(group, role, package, name, args, profile_dir, extra_env):
+    """Start a node with ``extra_env`` added; with ``profile_dir``, its spin runs under
+    cProfile timed by thread CPU time (node_support's PNEUMATIC_PROFILE), written to
+    DIR/<run>_<role>.prof at exit."""
+    from pneumatic_plant.node_support import PROFILE_VARIABLE
+
     from .processes import NodeProcess, executable
-    profile_dir.mkdir(parents=True, exist_ok=True)
-    out = profile_dir / f'{group.log_dir.parent.name}_{role}.prof'
-    process = NodeProcess([sys.executable, '-m', 'cProfile', '-o', str(out),
-                           executable(package, name), *args], group.env,
+    env = dict(group.env)
+    env.update(extra_env)
+    if profile_dir is not None:
+        profile_dir.mkdir(parents=True, exist_ok=True)
+        env[PROFILE_VARIABLE] = str(profile_dir / f'{group.log_dir.parent.name}_{role}.prof')
+    process = NodeProcess([executable(package, name), *args], env,
                           group.log_dir / f'{role}.log')
     group.processes.append(process)
     return process
@@ -362,7 +378,7 @@ def run_realtime(config_name, controller, duration, work_dir, watcher, env, prof
         )
         processes = {
             role: _start(group, role, package, name, ['--ros-args', *args, *params(role)],
-                         profile_dir if role in profile else None)
+                         profile_dir if role in profile else None, extra['env'])
             for role, package, name, args in nodes}
         pids = {role: p.pid for role, p in processes.items()}
         check = lambda: _check_alive(processes)  # noqa: E731
@@ -399,7 +415,9 @@ def run_realtime(config_name, controller, duration, work_dir, watcher, env, prof
         load_end = load_average()
         # The window's last samples reach the recorder well within a controller diagnostics
         # period; then everything stops (SIGINT: the evaluator writes report.json).
-        watcher.wait_for(lambda h: _first_after(h, controller_node, end[0] + 0.2), 3.0, check)
+        # The plant stops first: it waits until every reliable subscriber (the recorder)
+        # has acknowledged its last samples, so the window's samples are all delivered.
+        processes['plant_node'].stop(timeout=10.0)
         group.stop_all()
         codes = {role: p.poll() for role, p in processes.items()}
     report_path = bag / 'report.json'
@@ -412,9 +430,9 @@ def run_realtime(config_name, controller, duration, work_dir, watcher, env, prof
     figures = realtime_figures(start[1], end[1], controller_start[1], controller_end[1],
                                read_stamps(bag))
     figures.update(
-        config={'plant_node': extra['plant_node'] or ['(config/nodes.yaml)'],
-                'other_nodes': extra['controller'] or ['(config/nodes.yaml)'],
-                'controller': controller_node},
+        config={'controller': controller_node,
+                'parameters': {role: extra[role] for role in NODE_ORDER},
+                'environment': extra['env']},
         window_s=round(end[0] - start[0], 3), cpu=cpu, load_average_start=load_start,
         load_average_end=load_end, recorded_messages=report.get('recorded_messages', {}),
         exit_codes=codes)
@@ -433,6 +451,7 @@ def read_stamps(bag):
 def realtime_figures(plant_start, plant_end, controller_start, controller_end, stamps):
     """The realtime figures from two snapshots of the plant's and the controller's
     /diagnostics values and the stamps recorded in the bag."""
+    from pneumatic_plant.plant_node import bin_width
     deviation = histogram_difference(parse_histogram(plant_end['period_deviation_histogram_us']),
                                      parse_histogram(plant_start['period_deviation_histogram_us']))
     latency = histogram_difference(parse_histogram(plant_end['latency_histogram_us']),
@@ -462,10 +481,10 @@ def realtime_figures(plant_start, plant_end, controller_start, controller_end, s
     return {
         'periods': sum(deviation.values()),
         'samples_published': samples,
-        'period_deviation_us': histogram_percentiles(deviation),
+        'period_deviation_us': histogram_percentiles(deviation, bin_width),
         'periods_over_2ms': delta(plant_start, plant_end, 'long_periods'),
         'missed_periods': delta(plant_start, plant_end, 'missed_periods'),
-        'latency_us': histogram_percentiles(latency),
+        'latency_us': histogram_percentiles(latency, bin_width),
         'late_commands': late,
         'late_command_share': late / samples if samples else math.nan,
         'commands_received_by_plant': received,
@@ -496,14 +515,18 @@ def run_lockstep(controller, work_dir, watcher, env, duration=LOCKSTEP_TRIAL_S):
     """compare's run_trial in lockstep; simulated s per wall s, whole run and steady part
     (between the plant's first and last /diagnostics, start-up excluded)."""
     from .compare import RunError, run_trial
+    import resource
     watcher.clear()
     started = time.monotonic()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         report = run_trial(controller, Path(work_dir) / 'lockstep', duration, 'lockstep', env,
                            60.0 + 20.0 * duration)
     except RunError as exc:
         raise BenchError(f'lockstep: {exc}') from None
     wall = time.monotonic() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
     points = [(t, float(v['sample_time_s'])) for t, n, v in watcher.history
               if n == 'plant_node' and float(v['sample_time_s']) > 0.0]
     steady = math.nan
@@ -512,6 +535,7 @@ def run_lockstep(controller, work_dir, watcher, env, duration=LOCKSTEP_TRIAL_S):
     return {'controller': CONTROLLERS[controller], 'simulated_s': duration,
             'wall_s': round(wall, 3), 'realtime_factor': steady,
             'realtime_factor_with_startup': duration / wall,
+            'cpu_seconds': round(cpu, 3), 'cpu_seconds_per_simulated_second': cpu / duration,
             'samples': report['metrics']['samples'], 'I_eu': report['metrics']['I_eu']}
 
 
@@ -644,7 +668,8 @@ def format_table(figures):
         f = figures['lockstep']
         lines.append(f'lockstep ({f["simulated_s"]:g} s trial): {_fmt(f["realtime_factor"], 2)}x '
                      f'real time ({_fmt(f["realtime_factor_with_startup"], 2)}x with start-up, '
-                     f'{f["wall_s"]:.1f} s wall)')
+                     f'{f["wall_s"]:.1f} s wall; all nodes {f["cpu_seconds_per_simulated_second"]:.2f} '
+                     'CPU s per simulated s, start-up included)')
     if 'offline' in figures:
         f = figures['offline']
         lines.append(f'offline core ({f["simulated_s"]:g} s): {f["realtime_factor"]:.1f}x real time')
@@ -682,10 +707,19 @@ def parse_args(argv):
     parser.add_argument('--rosbags-full', action='store_true',
                         help='analysis: rosbags reads the whole bag')
     parser.add_argument('--keep', type=Path, help='keep bags and logs in this directory')
+    parser.add_argument('--set', action='append', default=[], metavar='ROLE:NAME:=VALUE',
+                        help='realtime "ours": an extra parameter for a node role (repeatable), '
+                             'e.g. plant_node:deadline_spin_margin:=5e-5')
     parser.add_argument('--profile', default='',
                         help='realtime: run these roles under cProfile (comma-separated, from '
                              + ', '.join(NODE_ORDER) + '); profiles in KEEP/profiles')
     args = parser.parse_args(argv)
+    for item in args.set:
+        role, _, assignment = item.partition(':')
+        if role not in NODE_ORDER or ':=' not in assignment:
+            parser.error(f'--set {item!r}: expected ROLE:NAME:=VALUE, ROLE one of '
+                         + ', '.join(NODE_ORDER))
+        CONFIGS['ours'][role] = CONFIGS['ours'][role] + [assignment]
     args.profile = [p.strip() for p in args.profile.split(',') if p.strip()]
     if set(args.profile) - set(NODE_ORDER):
         parser.error(f'--profile: choose from {", ".join(NODE_ORDER)}')

@@ -7,7 +7,9 @@ value as the default, so ``ros2 run`` with no arguments follows config/ and
 example a controller's gains) and swaps it in whole when a runtime change validates; a
 rejected change names the parameter and keeps the old value.
 """
+import os
 import sys
+from threading import get_native_id as threading_native_id
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -86,8 +88,12 @@ def apply_realtime_settings(node, priority, lock_memory):
     """Opt-in OS settings for a 1 kHz loop, each with a clear warning when refused.
 
     * always: timer slack 1 us (prctl PR_SET_TIMERSLACK), so sleeps wake on time;
-    * ``priority`` > 0: SCHED_FIFO at that priority (needs CAP_SYS_NICE or rtprio limits);
+    * ``priority`` > 0: SCHED_FIFO at that priority (needs CAP_SYS_NICE or rtprio limits)
+      for every thread of the process, the middleware's receive threads included (a
+      sample reaches the executor through them), and so for the threads they start later;
     * ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE), no page faults in the loop.
+
+    Call it once the node exists (its DDS participant and threads are created with it).
     """
     import ctypes
     import os
@@ -99,8 +105,17 @@ def apply_realtime_settings(node, priority, lock_memory):
         libc = None
     if priority > 0:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
-            logger.info(f'real-time priority SCHED_FIFO {int(priority)}')
+            param = os.sched_param(int(priority))
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
+            threads = 1
+            for tid in os.listdir('/proc/self/task'):
+                if int(tid) != threading_native_id():
+                    try:
+                        os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+                        threads += 1
+                    except ProcessLookupError:
+                        pass      # a thread that ended meanwhile
+            logger.info(f'real-time priority SCHED_FIFO {int(priority)} ({threads} threads)')
         except (OSError, AttributeError) as exc:
             logger.warn(f'realtime_priority {int(priority)} refused by the OS ({exc}); '
                         'running at normal priority')
@@ -126,6 +141,32 @@ def spin(executor, context):
             if context.ok():
                 raise
             break  # the context shut down while the executor was waiting
+
+
+#: Environment variable: when set, the node's spin runs under cProfile, timed by the CPU
+#: time of its thread (not wall time: waiting is not counted), and the profile is written
+#: at exit to this file if it ends in .prof, else to <this directory>/<node name>.prof
+#: (``python -m pstats FILE``; ``bench --profile`` sets it).
+PROFILE_VARIABLE = 'PNEUMATIC_PROFILE'
+
+
+def _profile_path(node):
+    from pathlib import Path
+    path = Path(os.environ[PROFILE_VARIABLE])
+    if path.suffix == '.prof':
+        return path
+    path.mkdir(parents=True, exist_ok=True)
+    return path / f'{node.get_name()}.prof'
+
+
+def _start_profiler():
+    if not os.environ.get(PROFILE_VARIABLE):
+        return None
+    import cProfile
+    import time
+    profiler = cProfile.Profile(time.thread_time)
+    profiler.enable()
+    return profiler
 
 
 def run(node_class, args=None, executor_class=None):
@@ -165,6 +206,7 @@ def run(node_class, args=None, executor_class=None):
         rclpy.try_shutdown()
         return 2
     executor.add_node(node)
+    profiler = _start_profiler()
     try:
         if hasattr(node, 'spin'):
             node.spin(executor)
@@ -173,6 +215,9 @@ def run(node_class, args=None, executor_class=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if profiler is not None:
+            profiler.disable()
+            profiler.dump_stats(_profile_path(node))
         node.shutdown() if hasattr(node, 'shutdown') else None
         executor.shutdown(timeout_sec=0.0) if hasattr(executor, 'shutdown') else None
         node.destroy_node()

@@ -9,12 +9,17 @@ Clock modes (parameter ``clock_mode``):
 * ``realtime``: a wall-clock timer drives the loop. Stamps lie on the grid
   t0 + k * period; a late tick advances the model over every elapsed period but publishes
   one sample (missed periods are skipped, not caught up, and counted). The command held
-  over [t_k, t_k+1] is the latest valid one when t_k+1 is computed.
+  over [t_k, t_k+1] is the latest valid one when t_k+1 is computed. /diagnostics carries,
+  besides counters, whole-run histograms (1 us bins) of |tick interval - period| and of
+  the loop latency (sample k published -> command k received), which ``bench`` differences
+  over its window (docs/performance.md).
 * ``lockstep``: deterministic simulated time from 0. The plant publishes ``/clock`` and
   sample k, and advances only when the command whose stamp equals sample k arrives (it
   re-sends sample k every ``lockstep_resend_period`` s of wall time meanwhile, and stops
   with an error after ``lockstep_timeout`` s).
 """
+import gc
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -30,20 +35,25 @@ from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
 from .node_support import ParameterBinding, apply_realtime_settings, run, spin
-from .params import ConfigError, require
+from .params import ConfigError, load_parameters, require
 from .simulator import Simulator
 
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
+#: Realtime: publish times kept for the loop latency (a command answering an older sample,
+#: 1 s late at 1 kHz, is not measured, only counted late).
+PUBLISHED_AT_KEPT = 1000
 
 
 class MicrosecondHistogram:
-    """Counts of durations over the whole run in 1 us bins (ROS-free, O(1) per value).
+    """Counts of durations over the whole run, in bins of whole microseconds (ROS-free,
+    O(1) per value).
 
-    Kept as {bin: count} (bin = whole microseconds, floor), so the bins in use cost memory
-    and a long stall gets its own bin; :meth:`text` is the form published on /diagnostics,
-    ``"us:count us:count ..."`` in increasing us, which ``bench`` parses and subtracts
-    between two snapshots to get the percentiles of any window.
+    A bin is 1 us wide below 100 us, 10 us below 1 ms, 100 us below 10 ms and 1 ms above
+    (:func:`bin_width`), keyed by its lower edge in us, so a few hundred bins cover any
+    run and a long stall still gets its own. :meth:`text` is the form published on
+    /diagnostics, ``"us:count us:count ..."`` in increasing us, which ``bench`` parses and
+    subtracts between two snapshots to get the percentiles of any window.
     """
 
     def __init__(self):
@@ -51,13 +61,19 @@ class MicrosecondHistogram:
         self.total = 0
 
     def add_ns(self, duration_ns):
-        key = duration_ns // 1000
+        us = duration_ns // 1000
+        key = us if us < 100 else us - us % bin_width(us)
         counts = self.counts
         counts[key] = counts.get(key, 0) + 1
         self.total += 1
 
     def text(self):
         return ' '.join(f'{k}:{n}' for k, n in sorted(self.counts.items()))
+
+
+def bin_width(us):
+    """Width in us of :class:`MicrosecondHistogram`'s bin holding ``us``."""
+    return 1 if us < 100 else 10 if us < 1000 else 100 if us < 10000 else 1000
 
 
 @dataclass(frozen=True)
@@ -177,8 +193,12 @@ class PlantNode(Node):
         self._last_tick_ns = None
         self._warned_timeout = False
 
-        self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
-                          clock=self._wall_clock())
+        # The deadline loop publishes /diagnostics itself, right after a sample, where it
+        # has a whole period to spare; otherwise a wall-clock timer does.
+        self._deadline_loop = not self.lockstep and settings.realtime_loop == 'deadline'
+        if not self._deadline_loop:
+            self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
+                              clock=self._wall_clock())
         if self.lockstep:
             self._waiting_since_ns = None
             self._started = False
@@ -186,6 +206,10 @@ class PlantNode(Node):
                                                   clock=self._wall_clock())
         else:
             apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory)
+            # What exists now lives as long as the node: out of the cyclic collector's
+            # scans, which otherwise take up to ~1 ms (a pass over rclpy's objects) in a tick.
+            gc.collect()
+            gc.freeze()
             self._t0_ns = self.get_clock().now().nanoseconds
             self._t0_mono = time.monotonic_ns()
             self._publish_sample(0, self._t0_ns)
@@ -227,7 +251,7 @@ class PlantNode(Node):
         self.samples_published += 1
         if not self.lockstep:
             self._published_at[stamp_ns] = time.monotonic_ns()
-            if len(self._published_at) > 64:
+            if len(self._published_at) > PUBLISHED_AT_KEPT:
                 self._published_at.pop(next(iter(self._published_at)))
 
     def _finished(self):
@@ -254,6 +278,7 @@ class PlantNode(Node):
         period, margin = self.period_ns, int(self.settings.deadline_spin_margin * 1e9)
         deadline = self._t0_mono + period
         monotonic_ns = time.monotonic_ns
+        next_diagnostics, stages = self._t0_mono, None
         while self.context.ok():
             remaining = deadline - monotonic_ns()
             if remaining > margin:
@@ -261,8 +286,15 @@ class PlantNode(Node):
                 continue
             while monotonic_ns() < deadline:
                 pass
-            self._advance_realtime(monotonic_ns())
+            now = monotonic_ns()
+            self._advance_realtime(now)
             deadline = self._t0_mono + (self.sample_index + 1) * period
+            if stages is None and now >= next_diagnostics:
+                next_diagnostics = now + int(self.settings.diagnostics_period * 1e9)
+                stages = self._diagnostics_stages()
+            if stages is not None and self.context.ok():
+                if next(stages, StopIteration) is StopIteration:
+                    stages = None
 
     def _realtime_tick(self):
         self._advance_realtime(time.monotonic_ns())
@@ -368,9 +400,19 @@ class PlantNode(Node):
 
     # -- diagnostics -----------------------------------------------------------------
     def _publish_diagnostics(self):
-        counters = self.guard.counters
+        """Publish the loop's /diagnostics at once (timer, lockstep, stop)."""
+        for _ in self._diagnostics_stages():
+            pass
+
+    def _diagnostics_stages(self):
+        """Build and publish /diagnostics in stages of ~0.1-0.3 ms (a generator): the
+        deadline loop runs one stage after each sample, so a full message (~0.8 ms of CPU
+        on this machine) never delays a tick."""
         stats = self.periods.summary()
+        yield
         latency = self.latencies.summary()
+        yield
+        counters = self.guard.counters
         values = {
             'clock_mode': self.settings.clock_mode,
             'rate_hz': self.settings.rate_hz,
@@ -398,6 +440,7 @@ class PlantNode(Node):
             'realtime_loop': self.settings.realtime_loop,
         }
         bad = counters.nonfinite or counters.timeouts or self.missed_periods
+        yield
         level = diagnostics.WARN if bad else diagnostics.OK
         message = 'ok' if not bad else 'commands dropped, timed out or periods missed'
         self.diag_pub.publish(diagnostics.array(
@@ -405,7 +448,33 @@ class PlantNode(Node):
             diagnostics.status(f'{self.get_name()}: loop', level, message, values)))
 
 
+#: Fast DDS publication mode (environment) the realtime plant uses unless one is set.
+PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+
+
+def configured_clock_mode(argv):
+    """clock_mode as the node will see it: config/ (plant_node), then the last
+    ``clock_mode:=`` in the command line's ROS arguments (read before rclpy starts)."""
+    try:
+        mode = load_parameters(PlantNode.node_name).get('clock_mode')
+    except ConfigError:
+        mode = None      # the node itself reports the unreadable file
+    for arg in argv:
+        if arg.startswith('clock_mode:='):
+            mode = arg.split(':=', 1)[1]
+    return mode
+
+
 def main(args=None):
+    # Realtime: Fast DDS sends the samples from its own thread (ASYNCHRONOUS), so a
+    # transport that blocks (a reliable reader behind, a lock held by a DDS thread) never
+    # holds a tick: the 3 publishes cost ~80 us instead of ~130 us, p99.9 0.2 ms instead
+    # of 3 ms (docs/performance.md). Lockstep keeps the synchronous default: there the
+    # extra thread hop is on the critical path of every sample. The middleware reads this
+    # when the node is created, hence here, before the parameters exist.
+    if PUBLICATION_MODE_VARIABLE not in os.environ and \
+            configured_clock_mode(sys.argv if args is None else args) == 'realtime':
+        os.environ[PUBLICATION_MODE_VARIABLE] = 'ASYNCHRONOUS'
     return run(PlantNode, args)
 
 
