@@ -39,7 +39,7 @@ class LoopRecorder:
     """Records, by stamp, the first command for each sample, the states and the reference.
 
     At the loop's pace (several thousand messages a second) this Python subscriber falls
-    behind; with the contract's 1000-message histories the oldest messages were then lost.
+    behind; with 1000-message histories (the contract's depth before it became 10000) the oldest messages were then lost.
     Its reader histories are deep enough for a whole trial, so the middleware takes in and
     acknowledges every message as it arrives and the callbacks catch up afterwards. (With
     rclpy's EventsExecutor an occasional single message was still missing, so this uses

@@ -2,7 +2,7 @@
 
 Subscribes (raw: the callbacks get the serialized bytes) to ``state``, both chamber
 pressures, ``valve/command``, ``reference``, ``/clock`` and ``/diagnostics`` with the
-recorder's QoS (reliable, depth 1000), and writes each message's bytes unchanged into a bag
+recorder's QoS (reliable, depth interfaces.SAMPLE_HISTORY_DEPTH), and writes each message's bytes unchanged into a bag
 directory (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = this node's clock
 (simulated time with ``use_sim_time:=true``), publish time = the header stamp in the bytes.
 A topic's channel is created at its first message, with the QoS its publishers offer.

@@ -39,9 +39,9 @@ TOPIC_TYPES = {
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
-#: History depth offered by publishers of the 1 kHz streams: a recorder may fall this far
+#: History depth offered by publishers of the 1 kHz streams (10 s at 1 kHz): a recorder may fall this far
 #: behind without losing a message.
-SAMPLE_HISTORY_DEPTH = 1000
+SAMPLE_HISTORY_DEPTH = 10000
 
 
 def stamp_to_ns(stamp):

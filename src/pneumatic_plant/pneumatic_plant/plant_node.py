@@ -264,7 +264,7 @@ class PlantNode(Node):
         self._publish_diagnostics()
         # The last samples must reach every reliable subscriber (the recorder) before exit.
         for pub in (self.state_pub, *self.pressure_pubs, self.diag_pub):
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+            pub.wait_for_all_acked(Duration(seconds=10.0))
         self.context.try_shutdown()
 
     # -- realtime --------------------------------------------------------------------
