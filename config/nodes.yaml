@@ -145,4 +145,4 @@ evaluator_node:
     chunk_size: 1048576          # bytes of uncompressed messages per chunk
     metrics_period: 0.5          # s (wall clock) between published metrics
     steady_state_after: 1.0      # s from the first sample: max |e| after it is "steady" (1 Hz sine: one period)
-    end_timeout: 1.0             # s (wall clock) to wait, once duration is reached, for the other streams to catch up
+    end_timeout: 10.0            # s (wall clock) to wait, once duration is reached, for the other streams to catch up
