@@ -17,6 +17,7 @@ has one and this estimate when it is empty; ``estimated`` always uses this estim
 import math
 
 from pneumatic_plant.params import ConfigError
+from pneumatic_plant.velocity import VelocityEstimator  # noqa: F401 (the filter is shared)
 
 VELOCITY_SOURCES = ('measured', 'estimated')
 
@@ -30,37 +31,3 @@ def check_velocity_settings(source, cutoff_hz):
             or not math.isfinite(cutoff_hz) or cutoff_hz <= 0.0:
         raise ConfigError(f'parameter "controller.velocity_filter_cutoff" = {cutoff_hz!r}: '
                           'must be a number > 0 (Hz)')
-
-
-class VelocityEstimator:
-    """First-order low-pass filtered backward difference (see the module docstring)."""
-
-    def __init__(self, cutoff_hz):
-        self.set_cutoff(cutoff_hz)
-        self.reset()
-
-    def set_cutoff(self, cutoff_hz):
-        """Change the cutoff (Hz), keeping the current estimate."""
-        check_velocity_settings('estimated', cutoff_hz)
-        self.tau = 1.0 / (2.0 * math.pi * float(cutoff_hz))
-
-    def reset(self):
-        self._previous = None
-        self.velocity = 0.0
-
-    def update(self, y, dt):
-        """The estimate (m/s) after position ``y`` (m), ``dt`` (s) after the previous one.
-
-        A non-finite ``y`` or a ``dt`` <= 0 leaves the estimate unchanged.
-        """
-        if not math.isfinite(y) or not math.isfinite(dt):
-            return self.velocity
-        if self._previous is None:
-            self._previous = y
-            return self.velocity
-        if dt <= 0.0:
-            return self.velocity
-        raw = (y - self._previous) / dt
-        self.velocity += (1.0 - math.exp(-dt / self.tau)) * (raw - self.velocity)
-        self._previous = y
-        return self.velocity

@@ -56,8 +56,8 @@ def trial_figures(evaluation, params, directory, title):
     top.set_ylabel('position [m]')
     top.legend(loc='upper right')
     top.set_title(f'{title}: trajectory')
-    bottom.plot(t, (evaluation.y - evaluation.y_d)[every] * 1e3, color='tab:red')
-    bottom.set_ylabel('error $e = y - y_d$ [mm]')
+    bottom.plot(t, (evaluation.y_d - evaluation.y)[every] * 1e3, color='tab:red')
+    bottom.set_ylabel('error $e_y = y_d - y$ [mm] (paper, eq. 8)')
     bottom.set_xlabel('t [s]')
     paths.append(_save(fig, directory / 'trajectory.png'))
 
@@ -104,7 +104,7 @@ def overlay_figures(evaluations, directory):
     """Figures comparing several trials: {name: Evaluation} -> paths written."""
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    specs = (('overlay_error.png', 'error e [mm]', lambda e: (e.y - e.y_d) * 1e3),
+    specs = (('overlay_error.png', 'error $e_y = y_d - y$ [mm]', lambda e: (e.y_d - e.y) * 1e3),
              ('overlay_index.png', 'I(e, u) over [0, t]', lambda e: e.running_index),
              ('overlay_control.png', 'u [m$^3$/(s Pa)]', lambda e: e.conductance))
     for name, label, signal in specs:

@@ -9,7 +9,7 @@ docs/hardware.md describes the behaviour; in short:
   type and length (:func:`device_protocol.unpack_sensor`); a sequence number newer than the
   last accepted one (repeats and older frames are dropped); no SENSOR_FAULT bit; calibrated
   values inside the sensors' physical range. Each rejected frame is counted by reason.
-* Velocity: the device's if the frame has HAS_VELOCITY, else :class:`FilteredDifference`
+* Velocity: the device's if the frame has HAS_VELOCITY, else :class:`pneumatic_plant.velocity.VelocityEstimator`
   of the position over the device's own clock.
 * Each sample is stamped by the caller (the ROS clock at receipt); the core remembers
   stamp -> sensor sequence so that every command frame echoes the sequence of the sample the
@@ -39,6 +39,7 @@ from .device_calibration import SensorCalibration
 from .loop_stats import PeriodStats
 from .model import AxisParameters, pneumatic_force
 from .params import ConfigError, require
+from .velocity import VelocityEstimator
 
 #: How many recent samples (stamp -> sequence) and sent commands are remembered.
 MEMORY = 1000
@@ -141,36 +142,6 @@ class DriverSettings:
         return -self.position_range_margin, self.axis.stroke + self.position_range_margin
 
 
-class FilteredDifference:
-    """Velocity (m/s) from positions: a first-order low-pass of the backward difference.
-
-        v_k = a v_{k-1} + (1 - a) (y_k - y_{k-1}) / (t_k - t_{k-1}),  a = exp(-2 pi f_c dt)
-
-    with ``f_c`` the cutoff in Hz and t the device's sample time (so network jitter does
-    not enter the estimate). The first sample after a reset gives 0. This is the filter of
-    pneumatic_controllers.velocity.VelocityEstimator (the same zero-order-hold
-    discretisation); it is repeated here because pneumatic_plant cannot depend on
-    pneumatic_controllers, which depends on it.
-    """
-
-    def __init__(self, cutoff_hz):
-        self.cutoff_hz = cutoff_hz
-        self.reset()
-
-    def reset(self):
-        self.velocity = 0.0
-        self._last = None
-
-    def update(self, position, time_s):
-        if self._last is not None:
-            dt = time_s - self._last[1]
-            if dt > 0.0:
-                a = math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
-                self.velocity = a * self.velocity + (1.0 - a) * (position - self._last[0]) / dt
-        self._last = (position, time_s)
-        return self.velocity
-
-
 @dataclass(frozen=True)
 class Sample:
     """One published sample (SI units) and where it came from."""
@@ -223,7 +194,7 @@ class DriverCore:
         self._send = send
         self.counters = DriverCounters()
         self.guard = CommandGuard(settings.voltage_limit, settings.command_timeout)
-        self.velocity = FilteredDifference(settings.velocity_filter_cutoff)
+        self.velocity = VelocityEstimator(settings.velocity_filter_cutoff, 'velocity_filter_cutoff')
         self.stream = 'waiting'        # waiting (no frame yet) | running | stale
         self.estopped = False
         self.fault = None              # latched fault (text) or None
@@ -251,7 +222,7 @@ class DriverCore:
         self.settings = settings
         self.guard.voltage_max = settings.voltage_limit
         self.guard.timeout = settings.command_timeout
-        self.velocity.cutoff_hz = settings.velocity_filter_cutoff
+        self.velocity.set_cutoff(settings.velocity_filter_cutoff)
 
     def take_events(self):
         """[(level, text)] of what happened since the last call ('info'|'warn'|'error')."""
@@ -309,7 +280,7 @@ class DriverCore:
             velocity = cal.velocity_to_physical(frame.velocity_raw)
             if not abs(velocity) <= s.velocity_range_max:
                 return None
-        estimate = self.velocity.update(position, frame.device_time_us * 1e-6)
+        estimate = self.velocity.update_at(position, frame.device_time_us * 1e-6)
         if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
             stamp_ns = self._last_stamp_ns + 1
         return Sample(stamp_ns=stamp_ns, sequence=frame.sequence,

@@ -191,7 +191,6 @@ class PlantNode(Node):
         self.latency_histogram = MicrosecondHistogram()  # sample k published -> command k
         self._published_at = {}             # stamp -> monotonic ns when it was published
         self._last_tick_ns = None
-        self._warned_timeout = False
 
         # The deadline loop publishes /diagnostics itself, right after a sample, where it
         # has a whole period to spare; otherwise a wall-clock timer does.
@@ -324,10 +323,11 @@ class PlantNode(Node):
 
     def _voltage_at(self, now_s):
         voltage, timed_out = self.guard.voltage(now_s)
-        if timed_out and not self._warned_timeout:
-            self._warned_timeout = True
+        if timed_out:
+            # Counted every time (command_timeouts); said at most every 5 s.
             self.get_logger().warn(
-                f'no valve command for {self.settings.command_timeout:g} s: valve at 0 V')
+                f'no valve command for {self.settings.command_timeout:g} s: valve at 0 V '
+                f'({self.guard.counters.timeouts} times so far)', throttle_duration_sec=5.0)
         return voltage
 
     # -- lockstep --------------------------------------------------------------------
@@ -386,7 +386,6 @@ class PlantNode(Node):
                 self.latency_histogram.add_ns(now_mono - published)
         self.guard.offer(voltage, now_s)
         self._answered_stamp = stamp_ns
-        self._warned_timeout = False
         if self.lockstep:
             self._lockstep_advance()
 

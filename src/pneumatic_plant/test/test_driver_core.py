@@ -6,7 +6,8 @@ import pytest
 
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_protocol import SensorFrame, SensorStatus
-from pneumatic_plant.driver import DriverCore, DriverSettings, FilteredDifference
+from pneumatic_plant.driver import DriverCore, DriverSettings
+from pneumatic_plant.velocity import VelocityEstimator
 from pneumatic_plant.model import pneumatic_force
 from pneumatic_plant.params import ConfigError, load_parameters
 
@@ -179,15 +180,15 @@ def test_velocity_is_estimated_when_the_device_sends_none():
 
 
 def test_filtered_difference_is_a_first_order_lag_of_the_difference():
-    estimator = FilteredDifference(cutoff_hz=10.0)
-    assert estimator.update(0.0, 0.0) == 0.0
+    estimator = VelocityEstimator(10.0)
+    assert estimator.update_at(0.0, 0.0) == 0.0
     dt = 1e-3
-    velocity = estimator.update(1e-3, dt)   # one step of 1 m/s
+    velocity = estimator.update_at(1e-3, dt)   # one step of 1 m/s
     a = math.exp(-2 * math.pi * 10.0 * dt)
     assert velocity == pytest.approx((1 - a) * 1.0)
-    assert estimator.update(1e-3, dt) == velocity    # no time passed: unchanged
+    assert estimator.update_at(1e-3, dt) == velocity    # no time passed: unchanged
     estimator.reset()
-    assert estimator.update(5.0, 1.0) == 0.0
+    assert estimator.update_at(5.0, 1.0) == 0.0
 
 
 # -- commands ----------------------------------------------------------------------------
