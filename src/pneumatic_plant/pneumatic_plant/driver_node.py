@@ -23,8 +23,6 @@ from .node_support import ParameterBinding, apply_realtime_settings, run
 from .params import require
 from .transport import UdpTransport
 
-ESTOP_SERVICE = 'estop'
-RESET_ESTOP_SERVICE = 'reset_estop'
 
 #: Parameters fixed while the node runs (the socket is bound once).
 NETWORK_PARAMETERS = ('local_address', 'local_port', 'device_address', 'device_port')
@@ -57,8 +55,8 @@ class DriverNode(Node):
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
                                  interfaces.control_subscriber_qos(depth=100))
-        self.create_service(Trigger, ESTOP_SERVICE, self._on_estop)
-        self.create_service(Trigger, RESET_ESTOP_SERVICE, self._on_reset_estop)
+        self.create_service(Trigger, interfaces.ESTOP_SERVICE, self._on_estop)
+        self.create_service(Trigger, interfaces.RESET_ESTOP_SERVICE, self._on_reset_estop)
         self._state_msg = JointState(name=[interfaces.JOINT_NAME])
         self._pressure_msgs = [FluidPressure(variance=0.0) for _ in self.pressure_pubs]
 

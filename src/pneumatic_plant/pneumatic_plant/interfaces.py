@@ -23,7 +23,9 @@ COMMAND_TOPIC = 'valve/command'
 REFERENCE_TOPIC = 'reference'
 CLOCK_TOPIC = '/clock'
 DIAGNOSTICS_TOPIC = '/diagnostics'
-RESET_SERVICE = 'reset'
+RESET_SERVICE = 'reset'               # plant_node: back to the initial state
+ESTOP_SERVICE = 'estop'               # driver_node: latch 0 V, enable off
+RESET_ESTOP_SERVICE = 'reset_estop'   # driver_node: release the latch
 
 JOINT_NAME = 'piston'
 VALVE_NAME = 'valve'
