@@ -71,7 +71,7 @@ CONFIGS = {
 
 #: Targets on a 2-core machine: (figure path, comparison, limit, description).
 TARGETS = (
-    ('realtime.ours.missed_periods', '<=', 0, 'no missed period (over 2 ms)'),
+    ('realtime.ours.periods_over_2ms', '<=', 0, 'no missed period (a period over 2 ms)'),
     ('realtime.ours.period_deviation_us.p99', '<=', 100.0, 'p99 |period - 1 ms| <= 100 us'),
     ('realtime.ours.latency_us.p99', '<=', 500.0, 'loop latency p99 <= 0.5 ms'),
     ('realtime.ours.late_command_share', '<=', 0.01, '>= 99 % of commands at the next sample'),
@@ -496,7 +496,8 @@ def realtime_figures(plant_start, plant_end, controller_start, controller_end, s
 
 
 REALTIME_RATIO_FIELDS = ('period_deviation_us.p50', 'period_deviation_us.p99',
-                         'period_deviation_us.max', 'missed_periods', 'latency_us.p50',
+                         'period_deviation_us.max', 'periods_over_2ms', 'missed_periods',
+                         'latency_us.p50',
                          'latency_us.p99', 'latency_us.max', 'late_command_share',
                          'messages_lost', 'cpu.total', 'cpu.plant_node', 'cpu.controller',
                          'cpu.evaluator_node', 'cpu.reference_node')

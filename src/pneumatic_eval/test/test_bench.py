@@ -120,14 +120,14 @@ def test_realtime_figures_count_lost_messages_in_the_window():
 
 
 def test_ratios_and_targets():
-    ours = {'latency_us': {'p99': 400.0}, 'missed_periods': 0, 'cpu': {'total': 0.5}}
-    baseline = {'latency_us': {'p99': 800.0}, 'missed_periods': 0, 'cpu': {'total': 1.0}}
+    ours = {'latency_us': {'p99': 400.0}, 'periods_over_2ms': 0, 'cpu': {'total': 0.5}}
+    baseline = {'latency_us': {'p99': 800.0}, 'periods_over_2ms': 0, 'cpu': {'total': 1.0}}
     ratios = bench.realtime_ratios(ours, baseline)
-    assert ratios['latency_us.p99'] == 0.5 and ratios['missed_periods'] == 1.0
+    assert ratios['latency_us.p99'] == 0.5 and ratios['periods_over_2ms'] == 1.0
     assert math.isnan(ratios['latency_us.p50'])
     results = {t['figure']: t['met'] for t in bench.check_targets(
         {'realtime': {'ours': ours}, 'offline': {'realtime_factor': 12.0}})}
-    assert results == {'realtime.ours.missed_periods': True,
+    assert results == {'realtime.ours.periods_over_2ms': True,
                        'realtime.ours.latency_us.p99': True,
                        'realtime.ours.cpu.total': True,
                        'offline.realtime_factor': False}

@@ -11,6 +11,7 @@ from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 
 from pneumatic_eval import msgdefs
+from pneumatic_plant import interfaces
 from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile, RecorderError
 from pneumatic_plant import interfaces
 
@@ -116,7 +117,7 @@ def test_mcap_reader_with_crcs_sees_the_ros2_profile(recorded):
                 type_name, 'ros2msg', 'cdr')
             assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
             qos = yaml.safe_load(channel.metadata['offered_qos_profiles'])
-            assert qos[0]['reliability'] == 'reliable' and qos[0]['depth'] == 1000
+            assert qos[0]['reliability'] == 'reliable' and qos[0]['depth'] == interfaces.SAMPLE_HISTORY_DEPTH
             assert qos[0]['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
         read = [(ch.topic, bytes(m.data), m.log_time, m.publish_time)
                 for _, ch, m in reader.iter_messages(log_time_order=False)]
