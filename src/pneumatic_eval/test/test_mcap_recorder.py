@@ -11,7 +11,6 @@ from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 
 from pneumatic_eval import msgdefs
-from pneumatic_plant import interfaces
 from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile, RecorderError
 from pneumatic_plant import interfaces
 
