@@ -34,7 +34,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import diagnostics, interfaces
-from pneumatic_plant.node_support import ParameterBinding, apply_realtime_settings
+from pneumatic_plant.node_support import LogThrottle, ParameterBinding, apply_realtime_settings
 from pneumatic_plant.params import ConfigError, load_parameters, require
 
 from .sample_sync import SampleSync
@@ -110,6 +110,9 @@ class ControllerNode(Node):
         self.reference = ReferenceBuffer()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
 
+        # Messages that could repeat at the sample rate: at most one per 5 s each.
+        self._log_rejected, self._log_waiting, self._log_invalid = (
+            LogThrottle(5.0), LogThrottle(5.0), LogThrottle(5.0))
         self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
                              velocity_estimated=0, stale_events=0, memory_resets=0,
                              waits_for_reference=0, references_received=0,
@@ -194,8 +197,8 @@ class ControllerNode(Node):
             self.reference.insert(stamps, *columns)
         except (ValueError, IndexError) as exc:
             self.counters['references_rejected'] += 1
-            self.get_logger().warn(f'reference message rejected: {exc}',
-                                   throttle_duration_sec=5.0)
+            if self._log_rejected.ready():
+                self.get_logger().warn(f'reference message rejected: {exc}')
             return
         self._process(self._now())
 
@@ -209,9 +212,9 @@ class ControllerNode(Node):
                 self._waiting_logged != waiting[-1]:
             self._waiting_logged = waiting[-1]
             self.counters['waits_for_reference'] += 1
-            self.get_logger().info(
-                f'sample at t = {waiting[-1] * 1e-9:.3f} s waits for a reference covering it',
-                throttle_duration_sec=5.0)
+            if self._log_waiting.ready():
+                self.get_logger().info(
+                    f'sample at t = {waiting[-1] * 1e-9:.3f} s waits for a reference covering it')
         prune_before = waiting[0] if waiting else self._last_stamp
         if prune_before is not None:
             self.reference.prune(prune_before)
@@ -237,8 +240,8 @@ class ControllerNode(Node):
         self.counters['samples_answered'] += 1
         if terms['invalid']:
             self.counters['invalid_samples'] += 1
-            self.get_logger().warn(f'non-finite input at t = {stamp * 1e-9:.3f} s: 0 V',
-                                   throttle_duration_sec=5.0)
+            if self._log_invalid.ready():
+                self.get_logger().warn(f'non-finite input at t = {stamp * 1e-9:.3f} s: 0 V')
         if terms['saturated']:
             self.counters['saturated_samples'] += 1
         if self.counters['samples_answered'] % settings.diagnostics_decimation == 0:

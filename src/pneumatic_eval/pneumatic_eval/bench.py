@@ -5,8 +5,10 @@
 
 Parts (docs/performance.md describes every figure and the JSON field names):
 
-* ``realtime``, twice: "ours" (config/nodes.yaml as it is: deadline loop, EventsExecutor)
-  and the "baseline" (plant ``realtime_loop:=timer``, every node ``executor:=single_threaded``).
+* ``realtime``, twice: "ours" (config/nodes.yaml: deadline loop, EventsExecutor, the
+  plant publishing asynchronously; plus SCHED_FIFO and mlockall for plant and controller)
+  and the "baseline" (plant ``realtime_loop:=timer``, every node ``executor:=single_threaded``,
+  synchronous publication).
   Each runs plant, controller, reference and evaluator (recording) as separate processes
   for ``--duration`` s after the loop has closed, and reports the plant's period and loop
   latency (from the whole-run histograms the plant publishes on /diagnostics, differenced
@@ -554,11 +556,12 @@ def run_offline(controller, simulated_s=OFFLINE_SIM_S):
     params = AxisParameters.from_parameters(load_parameters('plant_node'))
     profile = profiles.from_parameters(load_parameters('reference_node'))
     law = build_law(controller)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     result = closed_loop.run(law, profile, params, simulated_s)
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     return {'controller': CONTROLLERS[controller], 'simulated_s': simulated_s,
             'wall_s': round(seconds, 3), 'realtime_factor': simulated_s / seconds,
+            'cpu_realtime_factor': simulated_s / cpu,
             'steady_max_abs_error_m': result.steady_state()[0]}
 
 
@@ -673,7 +676,8 @@ def format_table(figures):
                      'CPU s per simulated s, start-up included)')
     if 'offline' in figures:
         f = figures['offline']
-        lines.append(f'offline core ({f["simulated_s"]:g} s): {f["realtime_factor"]:.1f}x real time')
+        lines.append(f'offline core ({f["simulated_s"]:g} s): {f["realtime_factor"]:.1f}x real time '
+                     f'({f["cpu_realtime_factor"]:.1f}x per CPU second)')
     if 'analysis' in figures:
         f = figures['analysis']
         lines.append(f'analysis: bag_reader {f["messages_per_second"]:,.0f} msg/s '
