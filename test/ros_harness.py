@@ -40,6 +40,16 @@ class NodeProcess(_NodeProcess):
                          Path(log_dir) / f'{name}-{time.monotonic_ns()}.log')
 
 
+def spin_until(executor, predicate, timeout):
+    """Spin ``executor`` until ``predicate()`` is true; False if ``timeout`` s pass first."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.01)
+    return True
+
+
 class RosContext:
     """An rclpy context, node and executor in ``domain`` for the test process itself."""
 
@@ -52,12 +62,7 @@ class RosContext:
 
     def spin_until(self, predicate, timeout):
         """Spin until ``predicate()`` is true; returns False if ``timeout`` s pass first."""
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return spin_until(self.executor, predicate, timeout)
 
     def close(self):
         self.executor.shutdown(timeout_sec=0.0)

@@ -6,7 +6,6 @@ duration, and records state, reference and valve commands from the test process.
 ``-s`` to see the tracking figures.
 """
 import math
-import time
 
 import numpy as np
 import pytest
@@ -19,6 +18,8 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+import ros_harness
 
 from pneumatic_plant import interfaces
 from pneumatic_plant.model import AxisParameters
@@ -70,12 +71,7 @@ class LoopRecorder:
 
     def spin_until(self, predicate, timeout):
         """Serve this recorder until ``predicate()``; False if ``timeout`` s pass first."""
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return ros_harness.spin_until(self.executor, predicate, timeout)
 
     def matched(self):
         """The controller's commands and the reference reach this recorder."""
