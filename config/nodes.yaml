@@ -76,7 +76,8 @@ reference_node:
     step_dwell: 1.0              # s spent at each target, including the blend
     step_blend: 0.3              # s of septic (7th-order) blend between targets
     sample_period: 0.001         # s between trajectory points
-    horizon: 0.2                 # s of trajectory in each message
+    horizon: 0.1                 # s of trajectory in each message (0.2 s cost the controller
+                                 # twice the decoding: docs/performance.md)
     publish_period: 0.05         # s between messages (simulated time in lockstep)
 
 pid_node:

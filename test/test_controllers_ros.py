@@ -31,6 +31,9 @@ from pneumatic_controllers.trajectory import ReferenceBuffer
 pytestmark = pytest.mark.ros
 
 MS = 1_000_000
+#: Points in one reference message, from config/nodes.yaml: [0, horizon] at sample_period.
+HORIZON_POINTS = round(load_parameters('reference_node')['horizon']
+                       / load_parameters('reference_node')['sample_period']) + 1
 TRIAL_HISTORY_DEPTH = 20000     # > every message of one topic in the longest trial here
 LAWS = {'pid_node': pid, 'fl_node': feedback_linearization, 'smc_node': sliding_mode}
 PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
@@ -345,9 +348,9 @@ def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
     assert list(first.joint_names) == [interfaces.JOINT_NAME]
     offsets = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
                for p in first.points]
-    assert offsets == [k * MS for k in range(201)]            # [0, 0.2 s] every 1 ms
+    assert offsets == [k * MS for k in range(HORIZON_POINTS)]   # [0, horizon] every 1 ms
     sine = Sine(0.15, 1.0, 0.25)
-    for k in (0, 37, 200):
+    for k in (0, 37, HORIZON_POINTS - 1):
         point = first.points[k]
         assert (point.positions[0], point.velocities[0], point.accelerations[0],
                 point.effort[0]) == sine.evaluate(k * MS / 1e9)   # effort carries the jerk
@@ -361,7 +364,7 @@ def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
     assert ros.spin_until(lambda: any(interfaces.stamp_to_ns(m.header.stamp) == 61 * MS
                                       for m in messages[count:]), timeout=10)
     latest = [m for m in messages if interfaces.stamp_to_ns(m.header.stamp) == 61 * MS][0]
-    assert len(latest.points) == 201
+    assert len(latest.points) == HORIZON_POINTS
 
 
 @pytest.mark.parametrize('package_node, args, words', [
@@ -390,4 +393,4 @@ def test_reference_node_in_realtime_publishes_on_the_system_clock_grid(ros, laun
     assert stamps[1] > stamps[0] > 10 ** 18         # system time (after 2001), not from 0
     for msg in messages[:2]:
         last = msg.points[-1].time_from_start
-        assert last.sec * 1_000_000_000 + last.nanosec >= 200 * MS    # the horizon
+        assert last.sec * 1_000_000_000 + last.nanosec >= (HORIZON_POINTS - 1) * MS  # horizon
