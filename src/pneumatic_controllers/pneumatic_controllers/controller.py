@@ -78,13 +78,7 @@ def read_gains(cls, values, renames=None):
     for f in fields(cls):
         name = renames.get(f.name, f.name)
         kind = f.type if f.type in (bool, str) else float
-        if kind is bool:
-            value = values.get(name)
-            if not isinstance(value, bool):
-                raise ConfigError(f'parameter "{name}" = {value!r} is not a bool')
-            kwargs[f.name] = value
-        else:
-            kwargs[f.name] = require(values, name, kind)
+        kwargs[f.name] = require(values, name, kind)
     return cls(**kwargs)
 
 

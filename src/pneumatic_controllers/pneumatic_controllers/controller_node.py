@@ -34,7 +34,8 @@ from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import diagnostics, interfaces
-from pneumatic_plant.node_support import LogThrottle, ParameterBinding, apply_realtime_settings
+from pneumatic_plant.node_support import (
+    LogThrottle, ParameterBinding, apply_realtime_settings, realtime_settings)
 from pneumatic_plant.params import ConfigError, load_parameters, require
 
 from .sample_sync import SampleSync
@@ -101,8 +102,7 @@ class ControllerNode(Node):
             on_change=self._on_settings, extra=load_parameters(self.node_name))
         self.settings = settings = self._binding.value
         values = self._binding.values
-        apply_realtime_settings(self, int(values.get('realtime_priority', 0)),
-                                bool(values.get('lock_memory', False)))
+        apply_realtime_settings(self, *realtime_settings(values))
         self.law = settings.law
         self.term_names = list(self.law.term_names())
         self.estimator = VelocityEstimator(settings.velocity_filter_cutoff)

@@ -29,7 +29,8 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pneumatic_plant import diagnostics, interfaces
-from pneumatic_plant.node_support import ParameterBinding, apply_realtime_settings, run
+from pneumatic_plant.node_support import (
+    ParameterBinding, apply_realtime_settings, realtime_settings, run)
 from pneumatic_plant.params import ConfigError, load_parameters, require
 
 from . import profiles
@@ -91,8 +92,7 @@ class ReferenceNode(Node):
         self.settings = self._binding.value
         values = self._binding.values
         # The controllers wait for the reference: it must not starve beside them.
-        apply_realtime_settings(self, int(values.get('realtime_priority', 0)),
-                                bool(values.get('lock_memory', False)))
+        apply_realtime_settings(self, *realtime_settings(values))
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.publisher = self.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
                                                interfaces.reference_qos())

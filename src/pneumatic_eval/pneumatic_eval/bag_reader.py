@@ -187,6 +187,16 @@ def _parse_channel(buf, pos):
     return _Channel(channel_id, schema_id, topic, encoding)
 
 
+def _take_definition(opcode, buf, pos, schemas, channels):
+    """Store the Schema or Channel record at ``pos`` in ``schemas`` or ``channels``."""
+    if opcode == OP_SCHEMA:
+        schema_id, schema = _parse_schema(buf, pos)
+        schemas[schema_id] = schema
+    else:
+        channel = _parse_channel(buf, pos)
+        channels[channel.id] = channel
+
+
 def _parse_chunk_index(buf, pos):
     start, _, offset, length = struct.unpack_from('<QQQQ', buf, pos)
     size = _U32.unpack_from(buf, pos + 32)[0]
@@ -250,12 +260,8 @@ class _McapFile:
             body = pos + 9
             if body + length > footer:
                 return False
-            if opcode == OP_SCHEMA:
-                schema_id, schema = _parse_schema(buf, body)
-                self.schemas[schema_id] = schema
-            elif opcode == OP_CHANNEL:
-                channel = _parse_channel(buf, body)
-                self.channels[channel.id] = channel
+            if opcode in (OP_SCHEMA, OP_CHANNEL):
+                _take_definition(opcode, buf, body, self.schemas, self.channels)
             elif opcode == OP_CHUNK_INDEX:
                 chunk = _parse_chunk_index(buf, body)
                 chunk_indexes += 1
@@ -294,12 +300,8 @@ class _McapFile:
             if opcode != OP_MESSAGE_INDEX and chunk is not None:
                 chunk.indexes_complete = bool(chunk.indexes)
                 chunk = None
-            if opcode == OP_SCHEMA:
-                schema_id, schema = _parse_schema(buf, body)
-                self.schemas[schema_id] = schema
-            elif opcode == OP_CHANNEL:
-                channel = _parse_channel(buf, body)
-                self.channels[channel.id] = channel
+            if opcode in (OP_SCHEMA, OP_CHANNEL):
+                _take_definition(opcode, buf, body, self.schemas, self.channels)
             elif opcode == OP_MESSAGE:
                 channel_id = _U16.unpack_from(buf, body)[0]
                 self.top_level_messages.setdefault(channel_id, []).append(pos)
@@ -379,12 +381,8 @@ def _scan_records(data, wanted=None):
             channel_id = _U16.unpack_from(raw, pos + 9)[0]
             if wanted is None or channel_id in wanted:
                 messages.setdefault(channel_id, []).append(pos)
-        elif opcode == OP_SCHEMA:
-            schema_id, schema = _parse_schema(raw, pos + 9)
-            schemas[schema_id] = schema
-        elif opcode == OP_CHANNEL:
-            channel = _parse_channel(raw, pos + 9)
-            channels[channel.id] = channel
+        elif opcode in (OP_SCHEMA, OP_CHANNEL):
+            _take_definition(opcode, raw, pos + 9, schemas, channels)
         pos += 9 + length
     return messages, schemas, channels
 

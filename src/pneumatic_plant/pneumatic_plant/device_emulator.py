@@ -62,7 +62,7 @@ class EmulatorSettings:
             host_port=require(values, 'host_port', int),
             rate_hz=require(values, 'rate_hz'),
             watchdog_timeout=require(values, 'watchdog_timeout'),
-            send_velocity=_require_bool(values, 'send_velocity'),
+            send_velocity=require(values, 'send_velocity', bool),
             position_noise=require(values, 'position_noise'),
             pressure_noise=require(values, 'pressure_noise'),
             seed=require(values, 'seed', int),
@@ -87,17 +87,6 @@ class EmulatorSettings:
     @property
     def period(self):
         return 1.0 / self.rate_hz
-
-
-def _require_bool(values, name):
-    if name not in values:
-        raise ConfigError(f'parameter "{name}" is not set')
-    value = values[name]
-    if isinstance(value, str) and value.lower() in ('true', 'false'):
-        return value.lower() == 'true'
-    if not isinstance(value, bool):
-        raise ConfigError(f'parameter "{name}" = {value!r} is not a bool')
-    return value
 
 
 @dataclass

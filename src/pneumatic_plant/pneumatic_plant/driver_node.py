@@ -19,8 +19,7 @@ from std_srvs.srv import Trigger
 
 from . import diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
-from .node_support import ParameterBinding, apply_realtime_settings, run
-from .params import require
+from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run
 from .transport import UdpTransport
 
 
@@ -64,8 +63,7 @@ class DriverNode(Node):
         self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         values = self._binding.values
-        apply_realtime_settings(self, require(values, 'realtime_priority', int),
-                                values.get('lock_memory') is True)   # before the thread
+        apply_realtime_settings(self, *realtime_settings(values))   # before the thread
         self._stop = threading.Event()
         self._receiver = threading.Thread(target=self._receive_loop, name='driver_receiver',
                                           daemon=True)

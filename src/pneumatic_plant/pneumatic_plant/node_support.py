@@ -15,7 +15,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 
-from .params import ConfigError, load_parameters
+from .params import ConfigError, load_parameters, require
 
 
 def declare_config(node, extra=None, read_only=()):
@@ -103,6 +103,14 @@ def make_executor(name):
     if name == 'single_threaded':
         return rclpy.executors.SingleThreadedExecutor()
     raise ConfigError(f'parameter "executor" = {name!r}: must be one of ' + ', '.join(EXECUTORS))
+
+
+def realtime_settings(values):
+    """(realtime_priority, lock_memory) from a node's parameter values, validated."""
+    priority = require(values, 'realtime_priority', int)
+    if priority < 0:
+        raise ConfigError(f'parameter "realtime_priority" = {priority}: must be >= 0')
+    return priority, require(values, 'lock_memory', bool)
 
 
 def apply_realtime_settings(node, priority, lock_memory):

@@ -93,6 +93,13 @@ def require(values, name, kind=float):
     if name not in values:
         raise ConfigError(f'parameter "{name}" is not set')
     value = values[name]
+    if kind is bool:
+        # Not bool(value): bool('false') is True. A command line may give the text.
+        if isinstance(value, str) and value.lower() in ('true', 'false'):
+            return value.lower() == 'true'
+        if not isinstance(value, bool):
+            raise ConfigError(f'parameter "{name}" = {value!r} is not a bool')
+        return value
     try:
         if kind is float and isinstance(value, bool):
             raise TypeError

@@ -34,7 +34,7 @@ from . import diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import ParameterBinding, apply_realtime_settings, run, spin
+from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run, spin
 from .params import ConfigError, load_parameters, require
 from .simulator import Simulator
 
@@ -96,6 +96,7 @@ class PlantSettings:
 
     @classmethod
     def from_parameters(cls, values):
+        priority, lock_memory = realtime_settings(values)
         settings = cls(
             axis=AxisParameters.from_parameters(values),
             rate_hz=require(values, 'rate_hz'),
@@ -108,8 +109,7 @@ class PlantSettings:
             lockstep_subscribers=require(values, 'lockstep_subscribers', int),
             realtime_loop=require(values, 'realtime_loop', str),
             deadline_spin_margin=require(values, 'deadline_spin_margin'),
-            realtime_priority=require(values, 'realtime_priority', int),
-            lock_memory=require(values, 'lock_memory', bool))
+            realtime_priority=priority, lock_memory=lock_memory)
         settings.validate()
         return settings
 

@@ -118,3 +118,13 @@ def test_from_parameters_validates_and_names_missing_values():
     del values['valve.conductance_max']
     with pytest.raises(ConfigError, match='"valve.conductance_max" is not set'):
         AxisParameters.from_parameters(values)
+
+
+def test_require_bool_takes_booleans_and_their_text_only():
+    # bool('false') would be True: a command-line "false" must mean False.
+    assert require({'flag': False}, 'flag', bool) is False
+    assert require({'flag': 'false'}, 'flag', bool) is False
+    assert require({'flag': 'True'}, 'flag', bool) is True
+    for bad in (1, 0.0, 'no', None):
+        with pytest.raises(ConfigError, match='"flag"'):
+            require({'flag': bad}, 'flag', bool)
