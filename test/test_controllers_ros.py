@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -321,6 +322,23 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     assert ros.spin_until(lambda: len(new_commands()) >= 7, timeout=10), controller.output()
     assert new_commands()[6] == (5 * MS, 0.0)
     assert ros.spin_until(lambda: 'no sample for 1 s' in controller.output(), timeout=10)
+
+    # Bytes that do not decode (the subscriptions are raw): dropped and counted, no command.
+    counters = {}
+    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+        counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
+        if s.name == 'pid_node: control'], 10)
+    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME], points=[
+        JointTrajectoryPoint(positions=[0.2], velocities=[0.0], accelerations=[0.0],
+                             effort=[0.0], time_from_start=Duration(nanosec=k * MS))
+        for k in range(10)])
+    plant.state_pub.publish(b'\x00\x01\x00\x00\x07\x00')            # truncated header
+    plant.pressure_pubs[0].publish(b'\xff\xff\x00\x00' + bytes(32))   # not plain CDR
+    plant.reference_pub.publish(serialize_message(reference)[:200])  # cut mid-point
+    assert ros.spin_until(lambda: counters.get('malformed_messages') == '2'
+                          and counters.get('references_rejected') == '1', timeout=10), counters
+    assert len(new_commands()) == 7
+    assert 'reference message rejected' in controller.output()
 
 
 def test_reference_node_follows_clock_from_the_first_tick(ros, launch):

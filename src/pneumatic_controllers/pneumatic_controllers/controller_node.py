@@ -14,8 +14,11 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * No sample for ``controller.stale_timeout`` s (wall clock): 0 V is published once (stamped
   with the last answered sample) and the node waits. A gap of more than stale_timeout
   between consecutive sample stamps resets the law's memory (the loop was open).
-* NaN/inf in a sample gives 0 V (counted); a malformed or non-finite reference message is
+* NaN/inf in a sample gives 0 V (counted); a sample message that does not decode has no
+  stamp to answer and is dropped (counted); a malformed or non-finite reference message is
   rejected (counted).
+* The subscriptions are raw and decoded by :mod:`pneumatic_plant.cdr` (a fraction of
+  rclpy's cost for message objects).
 * ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
   stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
   about once a second.
@@ -33,7 +36,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
     LogThrottle, ParameterBinding, apply_realtime_settings, realtime_settings)
 from pneumatic_plant.params import ConfigError, load_parameters, require
@@ -76,7 +79,9 @@ class ControllerSettings:
 
 
 def _joint_value(msg, field, name):
-    """msg.<field>[index of ``name``] (index 0 when names are absent), or None."""
+    """msg.<field>[index of ``name``] (index 0 when names are absent), or None.
+
+    ``msg``: a :class:`pneumatic_plant.cdr.JointState`."""
     values = getattr(msg, field)
     index = msg.name.index(name) if name in msg.name else (0 if not msg.name else None)
     if index is None or index >= len(values):
@@ -129,13 +134,17 @@ class ControllerNode(Node):
         self.terms_pub = self.create_publisher(JointState, '~/terms', 10)
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state, control_qos)
+        # Raw subscriptions, decoded by pneumatic_plant.cdr: rclpy's message objects cost
+        # ~30 us more per sample message and 1.8 ms per 100-point reference
+        # (docs/performance.md).
+        self.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
+                                 control_qos, raw=True)
         for index, topic in enumerate(interfaces.PRESSURE_TOPICS):
             self.create_subscription(
-                FluidPressure, topic, lambda msg, part=f'p{index + 1}': self._on_pressure(msg, part),
-                control_qos)
+                FluidPressure, topic, lambda data, part=f'p{index + 1}': self._on_pressure(data, part),
+                control_qos, raw=True)
         self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
-                                 interfaces.reference_qos())
+                                 interfaces.reference_qos(), raw=True)
         self._command_msg = JointState(name=[interfaces.VALVE_NAME])
         self._terms_msg = JointState(name=self.term_names)
         self._stale_timer = self.create_timer(settings.stale_timeout / 4.0, self._on_watchdog,
@@ -157,8 +166,13 @@ class ControllerNode(Node):
     def _now(self):
         return self._wall.now().nanoseconds * 1e-9
 
-    def _on_state(self, msg):
-        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data):
+        try:
+            msg = cdr.decode_joint_state(data)
+        except cdr.CdrError:
+            self.counters['malformed_messages'] += 1   # no stamp to answer: dropped
+            return
+        stamp = msg.stamp_ns
         y = _joint_value(msg, 'position', interfaces.JOINT_NAME)
         if y is None:
             self.counters['malformed_messages'] += 1
@@ -176,26 +190,26 @@ class ControllerNode(Node):
             self._last_stamp = None
         self._process(now)
 
-    def _on_pressure(self, msg, part):
+    def _on_pressure(self, data, part):
+        try:
+            msg = cdr.decode_fluid_pressure(data)
+        except cdr.CdrError:
+            self.counters['malformed_messages'] += 1
+            return
         now = self._now()
-        self.sync.offer(interfaces.stamp_to_ns(msg.header.stamp), part,
-                        float(msg.fluid_pressure), now)
+        self.sync.offer(msg.stamp_ns, part, msg.fluid_pressure, now)
         self._process(now)
 
-    def _on_reference(self, msg):
+    def _on_reference(self, data):
         self.counters['references_received'] += 1
         try:
+            msg = cdr.decode_joint_trajectory(data)
             if interfaces.JOINT_NAME not in msg.joint_names:
-                raise ValueError(f'no joint "{interfaces.JOINT_NAME}" in {list(msg.joint_names)}')
-            j = list(msg.joint_names).index(interfaces.JOINT_NAME)
-            start = interfaces.stamp_to_ns(msg.header.stamp)
-            points = msg.points
-            stamps = [start + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-                      for p in points]
-            columns = [[p.positions[j] for p in points], [p.velocities[j] for p in points],
-                       [p.accelerations[j] for p in points], [p.effort[j] for p in points]]
-            self.reference.insert(stamps, *columns)
-        except (ValueError, IndexError) as exc:
+                raise ValueError(f'no joint "{interfaces.JOINT_NAME}" in {msg.joint_names}')
+            # A field a point leaves out is NaN here: insert() rejects the message.
+            self.reference.insert(*(column.tolist()
+                                    for column in msg.joint(interfaces.JOINT_NAME)))
+        except ValueError as exc:             # cdr.CdrError is a ValueError
             self.counters['references_rejected'] += 1
             if self._log_rejected.ready():
                 self.get_logger().warn(f'reference message rejected: {exc}')

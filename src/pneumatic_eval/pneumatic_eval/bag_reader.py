@@ -31,9 +31,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from pneumatic_plant import interfaces
+from pneumatic_plant import cdr, interfaces
 
-from . import cdr
 from .trial import (CommandSamples, PressureSamples, ReferenceSegment, StateSamples, Trial)
 
 MAGIC = b'\x89MCAP0\r\n'

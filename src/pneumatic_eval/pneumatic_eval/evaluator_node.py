@@ -36,12 +36,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.node_support import ParameterBinding, run
 from pneumatic_plant.params import ConfigError, require
 
-from . import cdr, trial
+from . import trial
 from .mcap_recorder import COMPRESSIONS, BagRecorder, QosProfile, RecorderError
 
 #: role -> (topic, message class, the contract's offered QoS when no publisher is known).

@@ -14,9 +14,8 @@ import struct
 
 import numpy as np
 
-from pneumatic_plant import interfaces
+from pneumatic_plant import cdr, interfaces
 
-from . import cdr
 from .mcap_recorder import BagRecorder, QosProfile
 
 AMPLITUDE, BIAS, FREQUENCY = 0.15, 0.25, 1.0      # m, m, Hz (the paper's sine)

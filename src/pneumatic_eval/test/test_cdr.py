@@ -1,4 +1,7 @@
-"""cdr.py against rclpy's own serializer, one message at a time and vectorized."""
+"""pneumatic_plant.cdr against rclpy's own serializer, one message at a time and vectorized.
+
+The module lives in pneumatic_plant (the controllers decode their subscriptions raw with
+it); its tests stay here beside the bag tests that share their message builders."""
 import math
 
 import numpy as np
@@ -9,7 +12,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from pneumatic_eval import cdr
+from pneumatic_plant import cdr
 
 
 def joint_state(ns, names=('piston',), position=(0.25,), velocity=(0.5,), effort=(12.5,),

@@ -11,7 +11,7 @@ Two ways in:
 
 * one message at a time (:func:`decode_joint_state`, :func:`decode_fluid_pressure`,
   :func:`decode_joint_trajectory`, :func:`decode_clock`, :func:`header_stamp_ns`), with
-  :mod:`struct`; used by the evaluator node for each message it receives;
+  :mod:`struct`; used by the controller nodes (raw subscriptions) and the evaluator node;
 * many messages of one topic at once (:func:`joint_state_arrays`,
   :func:`fluid_pressure_arrays`), with numpy: the messages lie anywhere in one byte buffer
   (a decompressed MCAP chunk) and every field is gathered at offsets computed for all
