@@ -29,6 +29,7 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
   integral) across a change.
 """
 import math
+import time
 from dataclasses import dataclass
 
 from rclpy.clock import Clock, ClockType
@@ -163,8 +164,11 @@ class ControllerNode(Node):
         self.sync.restart_gap_ns = int(settings.stale_timeout * 1e9)
 
     # -- inputs ----------------------------------------------------------------------
-    def _now(self):
-        return self._wall.now().nanoseconds * 1e-9
+    @staticmethod
+    def _now():
+        """Wall clock, s: CLOCK_MONOTONIC, the clock of rclpy's STEADY_TIME timers, read
+        without building an rclpy Time per part."""
+        return time.monotonic()
 
     def _on_state(self, data):
         try:
@@ -218,18 +222,20 @@ class ControllerNode(Node):
 
     # -- the control step ------------------------------------------------------------
     def _process(self, now):
-        self.sync.expire(now)
-        for stamp, parts in self.sync.take_ready(self.reference.covers):
+        sync = self.sync
+        sync.expire(now)
+        for stamp, parts in sync.take_ready(self.reference.covers):
             self._answer(stamp, parts)
-        waiting = self.sync.waiting()
-        if waiting and not self.reference.covers(waiting[-1]) and \
-                self._waiting_logged != waiting[-1]:
-            self._waiting_logged = waiting[-1]
+        newest = sync.newest_waiting()
+        if newest is not None and self._waiting_logged != newest and \
+                not self.reference.covers(newest):
+            self._waiting_logged = newest
             self.counters['waits_for_reference'] += 1
             if self._log_waiting.ready():
                 self.get_logger().info(
-                    f'sample at t = {waiting[-1] * 1e-9:.3f} s waits for a reference covering it')
-        prune_before = waiting[0] if waiting else self._last_stamp
+                    f'sample at t = {newest * 1e-9:.3f} s waits for a reference covering it')
+        oldest = sync.oldest_waiting()
+        prune_before = oldest if oldest is not None else self._last_stamp
         if prune_before is not None:
             self.reference.prune(prune_before)
 

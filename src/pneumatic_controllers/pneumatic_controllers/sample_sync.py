@@ -16,13 +16,18 @@ Rules, in stamp order:
 * an incomplete sample whose first part came more than ``sync_timeout`` s (wall clock)
   ago is dropped once a newer sample has begun to arrive (``sync_timeouts``): in realtime
   the plant has moved on; in lockstep no newer sample comes before this one is answered,
-  so a slow part only delays the answer (the plant re-sends the sample);
+  so a slow part only delays the answer (the plant re-sends the sample). Samples expire
+  oldest first: the scan stops at the first one still within its time or complete;
 * a part of an answered sample is a repeat: for its state part the cached command is
   returned to be published again (``repeats``);
 * a part older than the last answered sample and not in the cache is ``late``, dropped;
 * a stamp more than ``restart_gap`` s before the last answered one means the plant started
   again from an earlier time: everything is forgotten (``restarts``) and the caller resets
   its law.
+
+Cost: every call is O(1) per part in the steady state (one sample waiting at a time), and
+stays proportional to the samples concerned when the controller falls behind, so falling
+behind does not make each part dearer (it did with whole-list scans per part).
 """
 import bisect
 from collections import OrderedDict
@@ -64,6 +69,7 @@ class SampleSync:
         self._waiting = {}          # stamp -> {part: value}
         self._first_seen = {}       # stamp -> wall time s of its first part
         self._stamps = []           # sorted stamps of _waiting
+        self._complete = set()      # stamps of _waiting with every part in
         self._answered = OrderedDict()
         self.last_answered = None
 
@@ -93,37 +99,46 @@ class SampleSync:
         if parts is None:
             parts = self._waiting[stamp_ns] = {}
             self._first_seen[stamp_ns] = now
-            bisect.insort(self._stamps, stamp_ns)
+            if not self._stamps or stamp_ns > self._stamps[-1]:
+                self._stamps.append(stamp_ns)
+            else:
+                bisect.insort(self._stamps, stamp_ns)
             if len(self._stamps) > self.max_waiting:
                 self.counters.overflow += 1
-                self._drop(self._stamps[0])
+                self._drop_oldest(1)
         parts[part] = value
+        if len(parts) == len(PARTS):
+            self._complete.add(stamp_ns)
         return event, None
 
     def expire(self, now):
         """Drop incomplete samples that waited more than ``sync_timeout`` s while a newer
-        one is waiting; returns how many."""
-        old = [s for s in self._stamps[:-1] if len(self._waiting[s]) < len(PARTS)
-               and now - self._first_seen[s] > self.sync_timeout]
-        for stamp in old:
-            self._drop(stamp)
-        self.counters.sync_timeouts += len(old)
-        return len(old)
+        one is waiting, oldest first; returns how many."""
+        stamps, count = self._stamps, 0
+        while count < len(stamps) - 1:
+            stamp = stamps[count]
+            if now - self._first_seen[stamp] <= self.sync_timeout:
+                break
+            if stamp in self._complete:   # complete, waiting for the reference: kept
+                break
+            count += 1
+        if count:
+            self._drop_oldest(count)
+            self.counters.sync_timeouts += count
+        return count
 
     def take_ready(self, covered):
         """[(stamp, {part: value})] to answer now, oldest first; ``covered(stamp)`` tells
         whether the reference covers a stamp. Older waiting samples are dropped."""
-        ready = [s for s in self._stamps
-                 if len(self._waiting[s]) == len(PARTS) and covered(s)]
+        if not self._complete:
+            return []
+        ready = sorted(s for s in self._complete if covered(s))
         if not ready:
             return []
-        newest = ready[-1]
         taken = [(s, self._waiting[s]) for s in ready]
-        chosen = set(ready)
-        for stamp in [s for s in self._stamps if s <= newest]:
-            if stamp not in chosen:
-                self.counters.superseded += 1
-            self._drop(stamp)
+        older = bisect.bisect_right(self._stamps, ready[-1])
+        self.counters.superseded += older - len(ready)
+        self._drop_oldest(older)
         return taken
 
     def answered(self, stamp_ns, voltage):
@@ -138,7 +153,17 @@ class SampleSync:
         """Stamps waiting, oldest first."""
         return list(self._stamps)
 
-    def _drop(self, stamp):
-        del self._waiting[stamp]
-        del self._first_seen[stamp]
-        self._stamps.remove(stamp)
+    def oldest_waiting(self):
+        """The oldest stamp waiting, or None."""
+        return self._stamps[0] if self._stamps else None
+
+    def newest_waiting(self):
+        """The newest stamp waiting, or None."""
+        return self._stamps[-1] if self._stamps else None
+
+    def _drop_oldest(self, count):
+        for stamp in self._stamps[:count]:
+            del self._waiting[stamp]
+            del self._first_seen[stamp]
+            self._complete.discard(stamp)
+        del self._stamps[:count]

@@ -87,3 +87,32 @@ def test_the_number_of_waiting_samples_is_bounded():
         offer_all(sync, k * MS, float(k))
     assert sync.waiting() == [2 * MS, 3 * MS, 4 * MS]
     assert sync.counters.overflow == 2
+
+
+def test_a_backlog_does_not_make_each_part_dearer():
+    """Behind by 99 incomplete samples, a part still costs O(1): the reference is asked
+    about complete samples only, and expiry stops at the first sample within its time."""
+    sync = SampleSync(0.002, 0.05, max_waiting=100)
+    for k in range(99):
+        sync.offer(k * MS, 'state', (0.0, 0.0), now=0.0)
+    asked = []
+
+    def covered(stamp):
+        asked.append(stamp)
+        return True
+
+    offer_all(sync, 99 * MS, 1.0, now=0.001)
+    assert sync.expire(now=0.001) == 0            # the oldest is within its 2 ms
+    assert [s for s, _ in sync.take_ready(covered)] == [99 * MS]
+    assert asked == [99 * MS]
+    assert sync.waiting() == [] and sync.counters.superseded == 99
+
+
+def test_expiry_goes_oldest_first_and_keeps_complete_samples():
+    sync = SampleSync(0.002, 0.05)
+    sync.offer(0, 'state', (0.0, 0.0), now=0.0)
+    offer_all(sync, MS, 1.0, now=0.0)              # complete, the reference not yet there
+    sync.offer(2 * MS, 'p1', 3e5, now=0.0)
+    sync.offer(3 * MS, 'p1', 3e5, now=0.01)
+    assert sync.expire(now=0.01) == 1               # sample 0; stops at complete sample 1
+    assert sync.waiting() == [MS, 2 * MS, 3 * MS]
