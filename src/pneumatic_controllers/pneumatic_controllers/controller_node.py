@@ -129,7 +129,7 @@ class ControllerNode(Node):
         self._stale_reported = False
         self._waiting_logged = None
 
-        control_qos = interfaces.control_subscriber_qos()
+        control_qos = interfaces.control_subscriber_qos(reliable=False)
         self.command_pub = self.create_publisher(
             JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
         self.terms_pub = self.create_publisher(JointState, '~/terms', 10)

@@ -168,7 +168,7 @@ class PlantNode(Node):
                           if self.lockstep else None)
         # Deep enough that a burst from a controller catching up is counted, not lost.
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(depth=100))
+                                 interfaces.control_subscriber_qos(reliable=False, depth=100))
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
 
         # Pre-built messages, filled in place each sample.
