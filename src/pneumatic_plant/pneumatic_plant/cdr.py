@@ -309,6 +309,141 @@ def message_size(data, type_name):
 
 
 # ---------------------------------------------------------------------------------------
+# Encoding the messages the nodes publish at the sample rate.
+#
+# ``Publisher.publish(bytes)`` sends serialized bytes as they are; building them here costs
+# a few microseconds, where rclpy's conversion of a message object and its serialization
+# cost ~25 us per publish (docs/performance.md). Padding is written as zeros.
+
+class _Encoder:
+    """Appends XCDR1 little-endian fields, aligned relative to byte 4."""
+
+    def __init__(self):
+        self.buf = bytearray(CDR_LE_HEADER + b'\x00\x00')
+
+    def align(self, size):
+        self.buf += bytes((-(len(self.buf) - ENCAPSULATION_SIZE)) % size)
+
+    def u32(self, value):
+        self.align(4)
+        self.buf += _U32.pack(value)
+
+    def stamp_ns(self, ns):
+        """Writes a builtin_interfaces/Time; returns its offset."""
+        self.align(4)
+        offset = len(self.buf)
+        self.buf += _STAMP.pack(*_split_ns(ns))
+        return offset
+
+    def string(self, text):
+        raw = text.encode('utf-8') + b'\x00'
+        self.u32(len(raw))
+        self.buf += raw
+
+    def f64_sequence(self, values):
+        """Writes a float64 sequence; returns the offset of its first value (None if empty)."""
+        self.u32(len(values))
+        if not values:
+            return None
+        self.align(8)
+        offset = len(self.buf)
+        self.buf += struct.pack(f'<{len(values)}d', *values)
+        return offset
+
+
+def _split_ns(ns):
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    if not -2**31 <= sec < 2**31:
+        raise CdrError(f'stamp {ns} ns does not fit builtin_interfaces/Time')
+    return sec, nanosec
+
+
+def encode_joint_state(stamp_ns, name, position=(), velocity=(), effort=(), frame_id=''):
+    """sensor_msgs/JointState as CDR bytes (what a subscriber receives)."""
+    return bytes(_joint_state_layout(stamp_ns, name, position, velocity, effort, frame_id)[0])
+
+
+def _joint_state_layout(stamp_ns, name, position, velocity, effort, frame_id):
+    e = _Encoder()
+    stamp_at = e.stamp_ns(stamp_ns)
+    e.string(frame_id)
+    e.u32(len(name))
+    for joint in name:
+        e.string(joint)
+    offsets = [e.f64_sequence(tuple(values)) for values in (position, velocity, effort)]
+    return e.buf, stamp_at, offsets
+
+
+def encode_fluid_pressure(stamp_ns, fluid_pressure, variance=0.0, frame_id=''):
+    """sensor_msgs/FluidPressure as CDR bytes."""
+    e = _Encoder()
+    e.stamp_ns(stamp_ns)
+    e.string(frame_id)
+    e.align(8)
+    e.buf += _F64_PAIR.pack(fluid_pressure, variance)
+    return bytes(e.buf)
+
+
+def encode_clock(stamp_ns):
+    """rosgraph_msgs/Clock as CDR bytes."""
+    return CDR_LE_HEADER + b'\x00\x00' + _STAMP.pack(*_split_ns(stamp_ns))
+
+
+class JointStateTemplate:
+    """A JointState of fixed names and array lengths, re-stamped and re-filled per sample.
+
+    :param name: joint names.
+    :param lengths: (len(position), len(velocity), len(effort)).
+    ``pack(stamp_ns, *values)`` takes the position, velocity and effort values in that order
+    and returns the message's bytes (~2 us).
+    """
+
+    def __init__(self, name, lengths, frame_id=''):
+        placeholder = [(0.0,) * n for n in lengths]
+        buf, self._stamp_at, offsets = _joint_state_layout(0, name, *placeholder, frame_id)
+        self._buf = buf
+        self._fields = [(offset, struct.Struct(f'<{n}d'))
+                        for offset, n in zip(offsets, lengths) if n]
+        self._sizes = [n for n in lengths if n]
+
+    def pack(self, stamp_ns, *values):
+        buf = self._buf
+        _STAMP.pack_into(buf, self._stamp_at, *_split_ns(stamp_ns))
+        start = 0
+        for (offset, fmt), n in zip(self._fields, self._sizes):
+            fmt.pack_into(buf, offset, *values[start:start + n])
+            start += n
+        return bytes(buf)
+
+
+class FluidPressureTemplate:
+    """A FluidPressure of fixed frame_id; ``pack(stamp_ns, pascal, variance=0.0)`` -> bytes."""
+
+    def __init__(self, frame_id=''):
+        self._buf = bytearray(encode_fluid_pressure(0, 0.0, 0.0, frame_id))
+        self._value_at = len(self._buf) - 16
+
+    def pack(self, stamp_ns, fluid_pressure, variance=0.0):
+        buf = self._buf
+        _STAMP.pack_into(buf, ENCAPSULATION_SIZE, *_split_ns(stamp_ns))
+        _F64_PAIR.pack_into(buf, self._value_at, fluid_pressure, variance)
+        return bytes(buf)
+
+
+def command_voltage(data, joint):
+    """(stamp_ns, volts) of a valve command (sensor_msgs/JointState) in CDR bytes.
+
+    The voltage is effort[index of ``joint``] (index 0 when the names are empty); NaN when
+    the message holds no such effort. :raises CdrError: when the bytes do not decode.
+    """
+    msg = decode_joint_state(data)
+    index = msg.name.index(joint) if joint in msg.name else (0 if not msg.name else None)
+    if index is None or index >= len(msg.effort):
+        return msg.stamp_ns, float('nan')
+    return msg.stamp_ns, float(msg.effort[index])
+
+
+# ---------------------------------------------------------------------------------------
 # Vectorized decoding of many messages in one buffer.
 
 def gather(buf, pos, dtype):

@@ -14,12 +14,13 @@ import threading
 import time
 
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from . import diagnostics, interfaces
+from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
 from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run
+from .sample_publisher import SamplePublisher
 from .transport import UdpTransport
 
 
@@ -46,18 +47,16 @@ class DriverNode(Node):
         self._lock = threading.Lock()
         self.core = DriverCore(settings, self.transport.send)
 
-        qos = interfaces.sample_publisher_qos()
-        self.state_pub = self.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
-        self.pressure_pubs = [self.create_publisher(FluidPressure, topic, qos)
-                              for topic in interfaces.PRESSURE_TOPICS]
+        self.samples = SamplePublisher(self)
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        # As plant_node's: best effort, raw bytes decoded by cdr.
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(depth=100))
+                                 interfaces.control_subscriber_qos(reliable=False, depth=100),
+                                 raw=True)
+        self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.create_service(Trigger, interfaces.ESTOP_SERVICE, self._on_estop)
         self.create_service(Trigger, interfaces.RESET_ESTOP_SERVICE, self._on_reset_estop)
-        self._state_msg = JointState(name=[interfaces.JOINT_NAME])
-        self._pressure_msgs = [FluidPressure(variance=0.0) for _ in self.pressure_pubs]
 
         from rclpy.clock import Clock, ClockType
         self.create_timer(settings.diagnostics_period, self._publish_diagnostics,
@@ -102,24 +101,18 @@ class DriverNode(Node):
                 raise
 
     def _publish(self, sample):
-        msg = self._state_msg
-        interfaces.set_stamp(msg.header.stamp, sample.stamp_ns)
-        msg.position = [sample.position]
-        msg.velocity = [sample.velocity]
-        msg.effort = [sample.force]
-        for pmsg, pressure in zip(self._pressure_msgs, (sample.pressure_1, sample.pressure_2)):
-            pmsg.header.stamp = msg.header.stamp
-            pmsg.fluid_pressure = pressure
-        self.state_pub.publish(msg)
-        for pub, pmsg in zip(self.pressure_pubs, self._pressure_msgs):
-            pub.publish(pmsg)
+        self.samples.publish(sample.stamp_ns, sample.position, sample.velocity, sample.force,
+                             sample.pressure_1, sample.pressure_2)
 
     # -- topics -> device ------------------------------------------------------------
-    def _on_command(self, msg):
-        voltage = msg.effort[0] if len(msg.effort) == 1 else float('nan')
+    def _on_command(self, data):
+        try:
+            stamp_ns, voltage = cdr.command_voltage(data, interfaces.VALVE_NAME)
+        except cdr.CdrError:
+            self.malformed_commands += 1
+            return
         with self._lock:
-            self.core.on_command(voltage, interfaces.stamp_to_ns(msg.header.stamp),
-                                 time.monotonic_ns())
+            self.core.on_command(voltage, stamp_ns, time.monotonic_ns())
             events = self.core.take_events()
         self._log(events)
 
@@ -152,13 +145,16 @@ class DriverNode(Node):
     def _publish_diagnostics(self):
         with self._lock:
             level, message, values = self.core.diagnostics(time.monotonic_ns())
-        values.update(foreign_datagrams=self.transport.foreign_datagrams,
+        values.update(commands_malformed=self.malformed_commands,
+                      foreign_datagrams=self.transport.foreign_datagrams,
                       last_foreign_sender='%s:%d' % self.transport.last_foreign
                       if self.transport.last_foreign else '',
                       send_errors=self.transport.send_errors,
                       last_send_error=self.transport.last_send_error)
         if self.transport.foreign_datagrams and level == 'ok':
             level, message = 'warn', 'datagrams from other addresses ignored'
+        if self.malformed_commands and level == 'ok':
+            level, message = 'warn', 'command messages that do not decode were dropped'
         self.diag_pub.publish(diagnostics.array(
             self.get_clock().now().to_msg(),
             diagnostics.status(f'{self.get_name()}: device link', _LEVELS[level], message,

@@ -27,15 +27,16 @@ from dataclasses import dataclass
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from . import diagnostics, interfaces
+from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
 from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run, spin
 from .params import ConfigError, load_parameters, require
+from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
 CLOCK_MODES = ('realtime', 'lockstep')
@@ -157,30 +158,26 @@ class PlantNode(Node):
         self.sim = Simulator(settings.axis, self.period_ns * 1e-9)
         self.guard = CommandGuard(settings.axis.voltage_max, settings.command_timeout)
 
-        qos = interfaces.sample_publisher_qos()
-        self.state_pub = self.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
-        self.pressure_pubs = [self.create_publisher(FluidPressure, topic, qos)
-                              for topic in interfaces.PRESSURE_TOPICS]
+        self.samples = SamplePublisher(self)
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         self.clock_pub = (self.create_publisher(Clock, interfaces.CLOCK_TOPIC,
                                                 interfaces.clock_publisher_qos())
                           if self.lockstep else None)
-        # Deep enough that a burst from a controller catching up is counted, not lost.
+        # Deep enough that a burst from a controller catching up is counted, not lost; best
+        # effort (no acknowledgements on the loop's path; lockstep re-sends what is lost);
+        # raw bytes, decoded by cdr (a fraction of rclpy's cost for message objects).
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(reliable=False, depth=100))
+                                 interfaces.control_subscriber_qos(reliable=False, depth=100),
+                                 raw=True)
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
-
-        # Pre-built messages, filled in place each sample.
-        self._state_msg = JointState(name=[interfaces.JOINT_NAME])
-        self._pressure_msgs = [FluidPressure(variance=0.0) for _ in self.pressure_pubs]
-        self._clock_msg = Clock()
 
         self.sample_index = 0           # k of the last published sample
         self.sample_stamp_ns = None     # its stamp
         self.samples_published = 0
         self.late_commands = 0          # realtime: no command answering the previous sample
         self.unmatched_commands = 0     # lockstep: command for a stamp other than the current
+        self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.missed_periods = 0
         self.resends = 0
         self._answered_stamp = None     # stamp of the latest command received
@@ -232,20 +229,9 @@ class PlantNode(Node):
     # -- publishing ------------------------------------------------------------------
     def _publish_sample(self, index, stamp_ns):
         y, velocity, p1, p2 = self.sim.state
-        msg = self._state_msg
-        interfaces.set_stamp(msg.header.stamp, stamp_ns)
-        msg.position = [y]
-        msg.velocity = [velocity]
-        msg.effort = [self.sim.net_force()]
-        for pub, pmsg, pressure in zip(self.pressure_pubs, self._pressure_msgs, (p1, p2)):
-            pmsg.header.stamp = msg.header.stamp
-            pmsg.fluid_pressure = pressure
         if self.clock_pub is not None:
-            self._clock_msg.clock = msg.header.stamp
-            self.clock_pub.publish(self._clock_msg)
-        self.state_pub.publish(msg)
-        for pub, pmsg in zip(self.pressure_pubs, self._pressure_msgs):
-            pub.publish(pmsg)
+            self.clock_pub.publish(cdr.encode_clock(stamp_ns))
+        self.samples.publish(stamp_ns, y, velocity, self.sim.net_force(), p1, p2)
         self.sample_index, self.sample_stamp_ns = index, stamp_ns
         self.samples_published += 1
         if not self.lockstep:
@@ -262,7 +248,7 @@ class PlantNode(Node):
         self.exit_code = code
         self._publish_diagnostics()
         # The last samples must reach every reliable subscriber (the recorder) before exit.
-        for pub in (self.state_pub, *self.pressure_pubs, self.diag_pub):
+        for pub in (*self.samples.publishers, self.diag_pub):
             pub.wait_for_all_acked(Duration(seconds=10.0))
         self.context.try_shutdown()
 
@@ -367,14 +353,17 @@ class PlantNode(Node):
             self._stop(0, f'duration {self.settings.duration:g} s reached')
 
     # -- commands and services -------------------------------------------------------
-    def _on_command(self, msg):
-        stamp_ns = interfaces.stamp_to_ns(msg.header.stamp)
+    def _on_command(self, data):
+        try:
+            stamp_ns, voltage = cdr.command_voltage(data, interfaces.VALVE_NAME)
+        except cdr.CdrError:
+            self.malformed_commands += 1     # no stamp to match: dropped
+            return
         if self.lockstep:
             if not self._started or stamp_ns != self.sample_stamp_ns or \
                     self._answered_stamp == stamp_ns:
                 self.unmatched_commands += 1
                 return
-        voltage = msg.effort[0] if len(msg.effort) == 1 else float('nan')
         if self.lockstep:
             now_s = stamp_ns * 1e-9
         else:
@@ -421,6 +410,7 @@ class PlantNode(Node):
             'sample_stamp_ns': self.sample_stamp_ns or 0,
             'commands_received': counters.received,
             'commands_nonfinite': counters.nonfinite,
+            'commands_malformed': self.malformed_commands,
             'commands_clamped': counters.clamped,
             'command_timeouts': counters.timeouts,
             'late_commands': self.late_commands,
@@ -438,7 +428,8 @@ class PlantNode(Node):
             'latency_histogram_us': self.latency_histogram.text(),
             'realtime_loop': self.settings.realtime_loop,
         }
-        bad = counters.nonfinite or counters.timeouts or self.missed_periods
+        bad = (counters.nonfinite or counters.timeouts or self.missed_periods
+               or self.malformed_commands)
         yield
         level = diagnostics.WARN if bad else diagnostics.OK
         message = 'ok' if not bad else 'commands dropped, timed out or periods missed'
