@@ -146,8 +146,9 @@ class ControllerNode(Node):
                 control_qos, raw=True)
         self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
                                  interfaces.reference_qos(), raw=True)
-        self._command_msg = JointState(name=[interfaces.VALVE_NAME])
-        self._terms_msg = JointState(name=self.term_names)
+        # Published as pre-encoded bytes (~25 us less per publish than message objects).
+        self._command_bytes = cdr.JointStateTemplate([interfaces.VALVE_NAME], (0, 0, 1))
+        self._terms_bytes = cdr.JointStateTemplate(self.term_names, (len(self.term_names), 0, 0))
         self._stale_timer = self.create_timer(settings.stale_timeout / 4.0, self._on_watchdog,
                                               clock=self._wall)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=self._wall)
@@ -265,16 +266,11 @@ class ControllerNode(Node):
         if terms['saturated']:
             self.counters['saturated_samples'] += 1
         if self.counters['samples_answered'] % settings.diagnostics_decimation == 0:
-            msg = self._terms_msg
-            interfaces.set_stamp(msg.header.stamp, stamp)
-            msg.position = [float(terms[name]) for name in self.term_names]
-            self.terms_pub.publish(msg)
+            self.terms_pub.publish(self._terms_bytes.pack(
+                stamp, *(float(terms[name]) for name in self.term_names)))
 
     def _publish_command(self, stamp, voltage):
-        msg = self._command_msg
-        interfaces.set_stamp(msg.header.stamp, stamp)
-        msg.effort = [float(voltage)]
-        self.command_pub.publish(msg)
+        self.command_pub.publish(self._command_bytes.pack(stamp, float(voltage)))
 
     def _reset_memory(self, why):
         self.law.reset()
