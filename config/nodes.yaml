@@ -13,7 +13,8 @@ plant_node:
     lockstep_subscribers: 1      # lockstep: start when this many nodes subscribe to each sample topic
                                  # (and, if > 0, a node publishes valve/command)
     realtime_loop: deadline      # deadline: sleep to absolute deadlines + short final spin | timer: rclpy timer
-    deadline_spin_margin: 1.0e-4 # s before each deadline spent polling instead of sleeping
+    deadline_spin_margin: 1.0e-4 # s before each deadline when the loop stops serving callbacks
+    deadline_busy_wait: 2.0e-5   # s of that margin polled; before it the loop sleeps (time.sleep)
 
 driver_node:
   ros__parameters:

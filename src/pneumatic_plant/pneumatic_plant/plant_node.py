@@ -92,6 +92,7 @@ class PlantSettings:
     lockstep_subscribers: int
     realtime_loop: str
     deadline_spin_margin: float
+    deadline_busy_wait: float
     realtime_priority: int
     lock_memory: bool
 
@@ -110,6 +111,7 @@ class PlantSettings:
             lockstep_subscribers=require(values, 'lockstep_subscribers', int),
             realtime_loop=require(values, 'realtime_loop', str),
             deadline_spin_margin=require(values, 'deadline_spin_margin'),
+            deadline_busy_wait=require(values, 'deadline_busy_wait'),
             realtime_priority=priority, lock_memory=lock_memory)
         settings.validate()
         return settings
@@ -133,6 +135,9 @@ class PlantSettings:
                               'of ' + ', '.join(REALTIME_LOOPS))
         if not 0.0 <= self.deadline_spin_margin < 1.0 / self.rate_hz:
             raise ConfigError('parameter "deadline_spin_margin" must be in [0, one period)')
+        if not 0.0 <= self.deadline_busy_wait <= self.deadline_spin_margin:
+            raise ConfigError(f'parameter "deadline_busy_wait" = {self.deadline_busy_wait!r}: '
+                              'must be in [0, deadline_spin_margin]')
 
     @property
     def period_ns(self):
@@ -256,19 +261,25 @@ class PlantNode(Node):
     def spin(self, executor):
         """The node's loop. Realtime with ``realtime_loop: deadline``: serve callbacks until
         ``deadline_spin_margin`` before each absolute deadline t0 + k * period (monotonic
-        clock), poll through the margin, then advance; otherwise the executor's own spin."""
+        clock), sleep through the margin up to ``deadline_busy_wait`` before the deadline
+        (a sleep wakes ~13 us late at p50, ~50 us at p99 here; the executor's wait ~100 us at
+        p99, hence the margin), poll the rest, then advance; otherwise the executor's own
+        spin."""
         if self.lockstep or self.settings.realtime_loop != 'deadline':
             spin(executor, self.context)
             return
         period, margin = self.period_ns, int(self.settings.deadline_spin_margin * 1e9)
+        busy_wait = int(self.settings.deadline_busy_wait * 1e9)
         deadline = self._t0_mono + period
-        monotonic_ns = time.monotonic_ns
+        monotonic_ns, sleep = time.monotonic_ns, time.sleep
         next_diagnostics, stages = self._t0_mono, None
         while self.context.ok():
             remaining = deadline - monotonic_ns()
             if remaining > margin:
                 executor.spin_once(timeout_sec=(remaining - margin) * 1e-9)
                 continue
+            if remaining > busy_wait:
+                sleep((remaining - busy_wait) * 1e-9)
             while monotonic_ns() < deadline:
                 pass
             now = monotonic_ns()
