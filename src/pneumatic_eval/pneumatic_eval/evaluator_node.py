@@ -156,7 +156,8 @@ class EvaluatorNode(Node):
                                            qos, raw=True)
             self._topics[role] = sub.topic_name
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
-        self.create_timer(0.05, self._check_end, clock=self._wall)
+        self._sim_time = self.get_clock().ros_time_is_active
+        self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
         self.get_logger().info(f'recording into {self.recorder.directory}'
                                + (f' for {self.settings.duration:g} s of sample time'
                                   if self.settings.duration else ' until stopped'))
@@ -179,9 +180,11 @@ class EvaluatorNode(Node):
         return self._channels[role]
 
     def _now_ns(self):
-        """Receive time: the ROS clock (simulated time under use_sim_time)."""
-        clock = self.get_clock()
-        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+        """Receive time: the ROS clock (simulated time under use_sim_time).
+
+        Whether simulated time is active is read every 50 ms (:meth:`_on_housekeeping`), not per
+        message: rclpy's property costs a few microseconds, 4000 times a second."""
+        return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
 
     def _on_message(self, role, data):
         """Record the bytes; keep a sample's bytes for the next decoding in a block."""
@@ -263,6 +266,10 @@ class EvaluatorNode(Node):
         if self._end_stamp is not None and stamp >= self._end_stamp and self._ending_since is None:
             self._ending_since = time.monotonic()
             self._check_end()
+
+    def _on_housekeeping(self):
+        self._sim_time = self.get_clock().ros_time_is_active
+        self._check_end()
 
     def _check_end(self):
         if self._ending_since is None or self._finished:

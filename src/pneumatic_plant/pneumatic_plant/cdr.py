@@ -35,6 +35,7 @@ _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _F64 = struct.Struct('<d')
 _F64_PAIR = struct.Struct('<dd')
+_HEAD = struct.Struct('<iII')    # header.stamp (sec, nanosec), frame_id length
 
 
 class CdrError(ValueError):
@@ -164,21 +165,67 @@ def header_stamp_ns(data):
     return sec * 1_000_000_000 + nanosec
 
 
+# The two sample-rate decoders below are written out field by field (no _Cursor calls):
+# they run for every message on the control path, where they cost ~3-5 us instead of
+# ~6-15 us. Bounds: struct raises for a read past the end, strings and arrays are checked.
+
+def _text_at(data, start, length, end):
+    """The string of ``length`` bytes (NUL included) at ``start``."""
+    if start + length > end:
+        raise CdrError(f'message ends at byte {end}, needed {start + length}')
+    return bytes(data[start:start + length - 1]).decode('utf-8', errors='replace') \
+        if length else ''
+
+
 def decode_joint_state(data):
     """sensor_msgs/JointState from CDR bytes."""
-    c = _Cursor(data)
-    stamp, frame_id = c.stamp_ns(), c.string()
-    return JointState(stamp, frame_id, c.strings(), c.f64_sequence(), c.f64_sequence(),
-                      c.f64_sequence())
+    _check_encapsulation(data)
+    end = len(data)
+    try:
+        sec, nanosec, length = _HEAD.unpack_from(data, ENCAPSULATION_SIZE)
+        frame_id = _text_at(data, 16, length, end)
+        pos = (16 + length + 3) & ~3
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        if count > (end - pos) // 4:
+            raise CdrError(f'{count} joint names cannot fit in {end} bytes')
+        names = []
+        for _ in range(count):
+            pos = (pos + 3) & ~3
+            (length,) = _U32.unpack_from(data, pos)
+            names.append(_text_at(data, pos + 4, length, end))
+            pos += 4 + length
+        arrays = []
+        for _ in range(3):
+            pos = (pos + 3) & ~3
+            (count,) = _U32.unpack_from(data, pos)
+            pos += 4
+            if not count:
+                arrays.append(())
+                continue
+            pos += (ENCAPSULATION_SIZE - pos) % 8        # 8-aligned relative to byte 4
+            if pos + 8 * count > end:
+                raise CdrError(f'message ends at byte {end}, needed {pos + 8 * count}')
+            arrays.append(struct.unpack_from(f'<{count}d', data, pos))
+            pos += 8 * count
+    except struct.error:
+        raise CdrError(f'message ends at byte {end}, before its last field') from None
+    return JointState(sec * 1_000_000_000 + nanosec, frame_id, names, *arrays)
 
 
 def decode_fluid_pressure(data):
     """sensor_msgs/FluidPressure from CDR bytes."""
-    c = _Cursor(data)
-    stamp, frame_id = c.stamp_ns(), c.string()
-    c.align(8)
-    pressure, variance = _F64_PAIR.unpack_from(data, c._take(16))
-    return FluidPressure(stamp, frame_id, pressure, variance)
+    _check_encapsulation(data)
+    end = len(data)
+    try:
+        sec, nanosec, length = _HEAD.unpack_from(data, ENCAPSULATION_SIZE)
+        frame_id = _text_at(data, 16, length, end)
+        pos = 16 + length
+        pos += (ENCAPSULATION_SIZE - pos) % 8
+        pressure, variance = _F64_PAIR.unpack_from(data, pos)
+    except struct.error:
+        raise CdrError(f'message ends at byte {end}, before its last field') from None
+    return FluidPressure(sec * 1_000_000_000 + nanosec, frame_id, pressure, variance)
 
 
 def decode_clock(data):
