@@ -15,20 +15,24 @@ k * sample_period, covering at least [now, now + horizon]. The profile
 * otherwise (realtime) a timer on the system clock drives it, and the origin is the grid
   instant at which the node started.
 
+Messages are encoded by :func:`pneumatic_plant.cdr.encode_joint_trajectory` and /clock is
+taken raw (a /clock that does not decode is counted, ``malformed_clock``).
+
 A parameter change applies from the next message on (the new profile replaces the old
 from that message's first point).
 """
 import math
 import sys
+
+import numpy as np
 from dataclasses import dataclass
 
-from builtin_interfaces.msg import Duration
 from rclpy.clock import Clock as RclClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import diagnostics, interfaces
+from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
     ParameterBinding, apply_realtime_settings, realtime_settings, run)
 from pneumatic_plant.params import ConfigError, load_parameters, require
@@ -107,10 +111,10 @@ class ReferenceNode(Node):
         self.messages_published = 0
         self.resends = 0
         wall = RclClock(clock_type=ClockType.STEADY_TIME)
+        self.malformed_clock = 0
         if self.sim_time:
-            self.create_subscription(Clock, interfaces.CLOCK_TOPIC,
-                                     lambda msg: self._tick(interfaces.stamp_to_ns(msg.clock)),
-                                     interfaces.clock_publisher_qos())
+            self.create_subscription(Clock, interfaces.CLOCK_TOPIC, self._on_clock,
+                                     interfaces.clock_publisher_qos(), raw=True)
             self.create_timer(RESEND_PERIOD, self._resend_if_stalled, clock=wall)
         else:
             self.create_timer(self.settings.publish_period,
@@ -124,6 +128,14 @@ class ReferenceNode(Node):
     def _on_settings(self, settings):
         self.settings = settings
         self.next_due_ns = None          # publish with the new settings at the next tick
+
+    def _on_clock(self, data):
+        try:
+            now_ns = cdr.decode_clock(data)
+        except cdr.CdrError:
+            self.malformed_clock += 1
+            return
+        self._tick(now_ns)
 
     def _tick(self, now_ns):
         """Publish if a message is due at ``now_ns`` (ns of ROS time)."""
@@ -144,18 +156,13 @@ class ReferenceNode(Node):
         settings, step = self.settings, self.settings.sample_period_ns
         first = now_ns // step
         last = -(-(now_ns + round(settings.horizon * 1e9)) // step)   # ceil
-        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
-        interfaces.set_stamp(msg.header.stamp, first * step)
-        evaluate = settings.profile.evaluate
-        points = []
-        for k in range(first, last + 1):
-            y, dy, ddy, dddy = evaluate((k * step - self.origin_ns) / 1e9)
-            offset = (k - first) * step
-            points.append(JointTrajectoryPoint(
-                positions=[y], velocities=[dy], accelerations=[ddy], effort=[dddy],
-                time_from_start=Duration(sec=offset // 1_000_000_000,
-                                         nanosec=offset % 1_000_000_000)))
-        msg.points = points
+        evaluate, origin = settings.profile.evaluate, self.origin_ns
+        points = [evaluate((k * step - origin) / 1e9) for k in range(first, last + 1)]
+        y, dy, ddy, dddy = (np.array(column)[:, None] for column in zip(*points))
+        # Encoded by cdr (0.1 ms) rather than built as 100 message objects (~2 ms).
+        msg = cdr.encode_joint_trajectory(
+            first * step, [interfaces.JOINT_NAME],
+            np.arange(last + 1 - first, dtype=np.int64) * step, y, dy, ddy, dddy)
         self.publisher.publish(msg)
         self._message, self._resent_at_ns = msg, now_ns
         self.messages_published += 1
@@ -175,6 +182,7 @@ class ReferenceNode(Node):
     def _publish_diagnostics(self):
         values = {'profile': type(self.settings.profile).__name__,
                   'messages_published': self.messages_published, 'resends': self.resends,
+                  'malformed_clock': self.malformed_clock,
                   'time_s': (self.latest_ns or 0) * 1e-9,
                   'origin_s': (self.origin_ns or 0) * 1e-9}
         self.diag_pub.publish(diagnostics.array(

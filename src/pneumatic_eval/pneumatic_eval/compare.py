@@ -8,7 +8,11 @@ or Ctrl-C. Then the table of the paper's figures beside ours is printed, and DIR
 summary.json, each run's bag (with the evaluator's report.json) and its figures.
 
     ros2 run pneumatic_eval compare --out DIR [--controllers pid,fl,smc]
-        [--duration S] [--mode lockstep|realtime]
+        [--duration S] [--mode lockstep|realtime] [--plant sim|emulator]
+
+``--plant emulator`` (realtime only) runs the hardware path instead of plant_node:
+device_emulator (the model behind the UDP device protocol) and driver_node, with the same
+controller, reference and evaluator (docs/hardware.md).
 """
 import argparse
 import json
@@ -31,8 +35,14 @@ class RunError(RuntimeError):
     """A run did not complete; the message says which node and where its log is."""
 
 
-def run_trial(controller, out_dir, duration, mode, env, timeout):
-    """Run one trial; returns the evaluator's report (dict). Raises RunError."""
+PLANTS = ('sim', 'emulator')
+
+
+def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim'):
+    """Run one trial; returns the evaluator's report (dict). Raises RunError.
+
+    ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
+    driver_node)."""
     run_dir = out_dir / controller
     bag = run_dir / 'bag'
     logs = run_dir / 'logs'
@@ -48,6 +58,11 @@ def run_trial(controller, out_dir, duration, mode, env, timeout):
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                 '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
                                 '-p', 'lockstep_subscribers:=2')
+        elif plant_kind == 'emulator':
+            group.start('pneumatic_plant', 'device_emulator', '--duration',
+                        str(duration + 30.0))
+            plant = group.start('pneumatic_plant', 'driver_node', '--ros-args')
+            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
         else:
             # Realtime: the trial starts with the reference, once everything else is up.
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
@@ -138,6 +153,9 @@ def parse_args(argv):
                         help='comma-separated, from: ' + ', '.join(CONTROLLERS))
     parser.add_argument('--duration', type=float, default=5.0, help='trial length, s')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    parser.add_argument('--plant', choices=PLANTS, default='sim',
+                        help='sim: plant_node; emulator: device_emulator + driver_node '
+                             '(the hardware path; realtime only)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
@@ -147,6 +165,8 @@ def parse_args(argv):
         parser.error(f'unknown controller(s) {unknown}; choose from {", ".join(CONTROLLERS)}')
     if not args.duration > 0:
         parser.error('--duration must be > 0')
+    if args.plant == 'emulator' and args.mode != 'realtime':
+        parser.error('--plant emulator runs in real time: add --mode realtime')
     return args
 
 
@@ -165,11 +185,14 @@ def main(argv=None):
     timeout = args.timeout or 60.0 + 20.0 * args.duration
     summary = {'paper': {c: paper.REPORTED[c] for c in args.controllers}, 'controllers': {},
                'assumptions': assumptions(axis, args.duration, args.mode)}
+    summary['assumptions']['plant'] = args.plant
     try:
         for controller in args.controllers:
             t0 = time.monotonic()
-            print(f'compare: {controller} ({args.mode}, {args.duration:g} s) ...', flush=True)
-            report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout)
+            print(f'compare: {controller} ({args.mode}, {args.duration:g} s, plant '
+                  f'{args.plant}) ...', flush=True)
+            report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout,
+                               args.plant)
             summary['controllers'][controller] = summary_entry(report, out_dir, controller,
                                                                args.mode)
             summary['controllers'][controller]['wall_time_s'] = round(time.monotonic() - t0, 2)

@@ -477,6 +477,62 @@ class FluidPressureTemplate:
         return bytes(buf)
 
 
+def encode_joint_trajectory(stamp_ns, joint_names, times_from_start_ns, positions,
+                            velocities, accelerations, effort, frame_id=''):
+    """trajectory_msgs/JointTrajectory as CDR bytes.
+
+    :param times_from_start_ns: each point's time_from_start (integer ns, >= 0).
+    :param positions: ... ``effort``: arrays of shape (points, joints), every point with all
+        joints in every field (what reference_node sends: effort = jerk).
+
+    Once a point starts 8-byte aligned, the points that follow share one layout and are
+    written as one numpy structured array (the layout :func:`decode_joint_trajectory`
+    reads the same way): ~0.1 ms for 100 points, where rclpy takes ~2 ms to build and
+    serialize the message objects.
+    """
+    n_joints = len(joint_names)
+    times = np.asarray(times_from_start_ns, dtype=np.int64)
+    count = len(times)
+    fields = [np.asarray(a, dtype=float).reshape(count, n_joints)
+              for a in (positions, velocities, accelerations, effort)]
+    e = _Encoder()
+    e.stamp_ns(stamp_ns)
+    e.string(frame_id)
+    e.u32(n_joints)
+    for joint in joint_names:
+        e.string(joint)
+    e.u32(count)
+
+    def point(k):
+        for values in fields:
+            e.f64_sequence(values[k].tolist())
+        e.stamp_ns(int(times[k]))          # builtin_interfaces/Duration: Time's layout
+
+    k = 0
+    while k < count and (len(e.buf) - ENCAPSULATION_SIZE) % 8:
+        point(k)
+        k += 1
+    if count - k >= 2:
+        start = len(e.buf)
+        point(k)
+        k += 1
+        dtype = _point_dtype((n_joints,) * 4, len(e.buf) - start)
+        if dtype is not None:
+            block = np.zeros(count - k, dtype=dtype)
+            for f, values in enumerate(fields):
+                block[f'n{f}'] = n_joints
+                if n_joints:
+                    block[f'v{f}'] = values[k:]
+            sec, nanosec = np.divmod(times[k:], 1_000_000_000)
+            block['sec'], block['nsec'] = sec, nanosec
+            e.buf += block.tobytes()
+            k = count
+    while k < count:
+        point(k)
+        k += 1
+    return bytes(e.buf)
+
+
 def command_voltage(data, joint):
     """(stamp_ns, volts) of a valve command (sensor_msgs/JointState) in CDR bytes.
 
