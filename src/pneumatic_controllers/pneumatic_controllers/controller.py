@@ -46,11 +46,13 @@ class Controller:
     def update(self, sample, reference, dt):
         """Valve voltage (V) and internal terms for one sample; see the module docstring."""
         inputs = (*sample, *reference, dt)
-        if len(inputs) != 9 or not all(math.isfinite(v) for v in inputs) or dt < 0.0:
+        # One sum stands for nine isfinite() calls: it is NaN or inf when any value is
+        # (or when finite values beyond ~1e307 overflow, which no axis reaches).
+        if len(inputs) != 9 or not math.isfinite(sum(inputs)) or dt < 0.0:
             return 0.0, self._invalid_terms()
         saved = self._memory
         voltage, terms = self._update(tuple(sample), tuple(reference), float(dt))
-        if not (math.isfinite(voltage) and all(math.isfinite(v) for v in terms.values())):
+        if not math.isfinite(voltage + sum(terms.values())):
             self._memory = saved
             return 0.0, self._invalid_terms()
         terms['invalid'] = 0.0

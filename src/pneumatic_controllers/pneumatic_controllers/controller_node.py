@@ -212,8 +212,7 @@ class ControllerNode(Node):
             if interfaces.JOINT_NAME not in msg.joint_names:
                 raise ValueError(f'no joint "{interfaces.JOINT_NAME}" in {msg.joint_names}')
             # A field a point leaves out is NaN here: insert() rejects the message.
-            self.reference.insert(*(column.tolist()
-                                    for column in msg.joint(interfaces.JOINT_NAME)))
+            self.reference.insert(*msg.joint(interfaces.JOINT_NAME))
         except ValueError as exc:             # cdr.CdrError is a ValueError
             self.counters['references_rejected'] += 1
             if self._log_rejected.ready():

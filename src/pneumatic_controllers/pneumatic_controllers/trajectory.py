@@ -21,7 +21,6 @@ A stamp equal to a stored one returns that point bit-exactly. :meth:`sample` and
 bit (IEEE 754 arithmetic is the same element-wise in numpy and in Python floats).
 """
 import bisect
-import math
 
 import numpy as np
 
@@ -56,17 +55,21 @@ class ReferenceBuffer:
         :raises ValueError: on unequal lengths, unordered stamps or a non-finite value;
             the buffer is then unchanged.
         """
-        stamps = [int(s) for s in stamps_ns]
-        columns = [[float(v) for v in column] for column in (y, dy, ddy, dddy)]
-        if not stamps:
+        # Checked with numpy (a message of 100 points arrives every 50 ms, between samples),
+        # stored as Python numbers (sample() runs per sample on scalars).
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        columns = [np.asarray(column, dtype=float) for column in (y, dy, ddy, dddy)]
+        if not stamps.size:
             return
-        if any(len(column) != len(stamps) for column in columns):
+        if stamps.ndim != 1 or any(column.shape != stamps.shape for column in columns):
             raise ValueError('reference points: stamps, y, dy, ddy and dddy differ in length')
-        if any(b <= a for a, b in zip(stamps, stamps[1:])):
+        if np.any(stamps[1:] <= stamps[:-1]):
             raise ValueError('reference points: stamps are not strictly increasing')
         for name, column in zip(('position', 'velocity', 'acceleration', 'jerk'), columns):
-            if not all(math.isfinite(v) for v in column):
+            if not np.isfinite(column).all():
                 raise ValueError(f'reference points: a {name} is not finite')
+        stamps = stamps.tolist()
+        columns = [column.tolist() for column in columns]
         lo = bisect.bisect_left(self._stamps, stamps[0])
         hi = bisect.bisect_right(self._stamps, stamps[-1])
         self._stamps[lo:hi] = stamps
