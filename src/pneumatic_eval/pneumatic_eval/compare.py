@@ -8,7 +8,7 @@ or Ctrl-C. Then the table of the paper's figures beside ours is printed, and DIR
 summary.json, each run's bag (with the evaluator's report.json) and its figures.
 
     ros2 run pneumatic_eval compare --out DIR [--controllers pid,fl,smc]
-        [--duration S] [--mode lockstep|realtime] [--plant sim|emulator]
+        [--duration S] [--mode lockstep|realtime] [--plant sim|emulator] [--priority P]
 
 ``--plant emulator`` (realtime only) runs the hardware path instead of plant_node:
 device_emulator (the model behind the UDP device protocol) and driver_node, with the same
@@ -16,6 +16,7 @@ controller, reference and evaluator (docs/hardware.md).
 """
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -38,11 +39,24 @@ class RunError(RuntimeError):
 PLANTS = ('sim', 'emulator')
 
 
-def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim'):
+def realtime_arguments(priority):
+    """``-p`` arguments (plant or driver, controller) for SCHED_FIFO at ``priority`` (the
+    plant side 10 above), memory locked; none for priority 0 (config/ decides)."""
+    if priority <= 0:
+        return [], []
+
+    def options(p):
+        return ['-p', f'realtime_priority:={p}', '-p', 'lock_memory:=true']
+    return options(priority + 10), options(priority)
+
+
+def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim',
+              priority=0):
     """Run one trial; returns the evaluator's report (dict). Raises RunError.
 
     ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
-    driver_node)."""
+    driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority, and
+    10 above it for plant_node, or for driver_node and device_emulator."""
     run_dir = out_dir / controller
     bag = run_dir / 'bag'
     logs = run_dir / 'logs'
@@ -52,22 +66,31 @@ def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim
         evaluator = group.start('pneumatic_eval', 'evaluator_node', '--ros-args',
                                 '-p', f'output:={bag}', '-p', f'duration:={duration}',
                                 *sim_time)
-        group.start('pneumatic_controllers', CONTROLLERS[controller], '--ros-args')
+        plant_rt, controller_rt = realtime_arguments(priority)
+        group.start('pneumatic_controllers', CONTROLLERS[controller], '--ros-args',
+                    *controller_rt)
         if lockstep:
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                 '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
-                                '-p', 'lockstep_subscribers:=2')
+                                '-p', 'lockstep_subscribers:=2', *plant_rt)
         elif plant_kind == 'emulator':
-            group.start('pneumatic_plant', 'device_emulator', '--duration',
-                        str(duration + 30.0))
-            plant = group.start('pneumatic_plant', 'driver_node', '--ros-args')
+            emulator = group.start('pneumatic_plant', 'device_emulator', '--duration',
+                                   str(duration + 30.0))
+            if priority > 0:      # a plain process: its priority is set from here
+                try:
+                    os.sched_setscheduler(emulator.pid, os.SCHED_FIFO,
+                                          os.sched_param(priority + 10))
+                except OSError as exc:
+                    print(f'compare: device_emulator stays at normal priority ({exc})',
+                          file=sys.stderr)
+            plant = group.start('pneumatic_plant', 'driver_node', '--ros-args', *plant_rt)
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
         else:
             # Realtime: the trial starts with the reference, once everything else is up.
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                 '-p', 'clock_mode:=realtime',
-                                '-p', f'duration:={duration + 30.0}')
+                                '-p', f'duration:={duration + 30.0}', *plant_rt)
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
         deadline = time.monotonic() + timeout
         finished = wait_any([evaluator, plant] + group.processes, timeout)
@@ -156,6 +179,9 @@ def parse_args(argv):
     parser.add_argument('--plant', choices=PLANTS, default='sim',
                         help='sim: plant_node; emulator: device_emulator + driver_node '
                              '(the hardware path; realtime only)')
+    parser.add_argument('--priority', type=int, default=0, metavar='P',
+                        help='SCHED_FIFO P for the controller, P + 10 for the plant side, '
+                             'memory locked (needs permission; default 0: config/)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
@@ -185,14 +211,14 @@ def main(argv=None):
     timeout = args.timeout or 60.0 + 20.0 * args.duration
     summary = {'paper': {c: paper.REPORTED[c] for c in args.controllers}, 'controllers': {},
                'assumptions': assumptions(axis, args.duration, args.mode)}
-    summary['assumptions']['plant'] = args.plant
+    summary['assumptions'].update(plant=args.plant, realtime_priority=args.priority)
     try:
         for controller in args.controllers:
             t0 = time.monotonic()
             print(f'compare: {controller} ({args.mode}, {args.duration:g} s, plant '
                   f'{args.plant}) ...', flush=True)
             report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout,
-                               args.plant)
+                               args.plant, args.priority)
             summary['controllers'][controller] = summary_entry(report, out_dir, controller,
                                                                args.mode)
             summary['controllers'][controller]['wall_time_s'] = round(time.monotonic() - t0, 2)

@@ -19,9 +19,12 @@ from std_srvs.srv import Trigger
 
 from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
-from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run
+from .node_support import (ParameterBinding, apply_realtime_settings, prefer_asynchronous_publication,
+                           realtime_settings, run)
 from .sample_publisher import SamplePublisher
 from .transport import UdpTransport
+
+GIL_SWITCH_INTERVAL = 1e-4   # s (sys.setswitchinterval): see DriverNode.__init__
 
 
 #: Parameters fixed while the node runs (the socket is bound once).
@@ -63,6 +66,11 @@ class DriverNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         values = self._binding.values
         apply_realtime_settings(self, *realtime_settings(values))   # before the thread
+        # Two Python threads (the receiver and the executor's): a thread that waits for the
+        # GIL gets it when the holder blocks, or after the switch interval, 5 ms by default,
+        # which is five sensor frames. Measured on loopback at 1 kHz: frame gaps up to
+        # 8 ms and 5 ms command timeouts with the default (docs/hardware.md).
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self._stop = threading.Event()
         self._receiver = threading.Thread(target=self._receive_loop, name='driver_receiver',
                                           daemon=True)
@@ -170,6 +178,9 @@ class DriverNode(Node):
 
 
 def main(args=None):
+    # As plant_node in realtime: a blocking write must not hold the receiver thread (it
+    # did, for 5-8 ms now and then: frames and commands missed, docs/hardware.md).
+    prefer_asynchronous_publication()
     return run(DriverNode, args)
 
 

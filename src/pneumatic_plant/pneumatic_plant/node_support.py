@@ -156,6 +156,35 @@ def apply_realtime_settings(node, priority, lock_memory):
             logger.warn(f'lock_memory refused by the OS ({os.strerror(err)}); memory not locked')
 
 
+#: Fast DDS publication mode (environment variable of rmw_fastrtps).
+PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+
+
+def prefer_asynchronous_publication():
+    """Have Fast DDS send this process's messages from its own thread (ASYNCHRONOUS), unless
+    the environment already chooses a mode.
+
+    A synchronous write now and then blocks on the transport for milliseconds (a reliable
+    reader behind, a lock held by a DDS thread): p99.9 3 ms, max 7-11 ms for the three
+    publishes of a sample, against 0.2 ms asynchronous (docs/performance.md). The
+    middleware reads the variable when the node is created: call this before rclpy.init.
+    """
+    os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'ASYNCHRONOUS')
+
+
+def freeze_garbage():
+    """Collect once, then move every object that exists into the permanent generation.
+
+    What exists once a node is built lives as long as the node (rclpy's and numpy's
+    objects, the node's own): left in the collector's generations, each full pass scans
+    them all, ~1 ms in plant_node and several ms in a node that has imported more, a
+    stall at the sample rate. Called by :func:`run` before the node spins.
+    """
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def spin(executor, context):
     """Serve callbacks until the context shuts down.
 
@@ -235,6 +264,7 @@ def run(node_class, args=None, executor_class=None):
         rclpy.try_shutdown()
         return 2
     executor.add_node(node)
+    freeze_garbage()
     profiler = _start_profiler()
     try:
         if hasattr(node, 'spin'):

@@ -18,8 +18,6 @@ Clock modes (parameter ``clock_mode``):
   re-sends sample k every ``lockstep_resend_period`` s of wall time meanwhile, and stops
   with an error after ``lockstep_timeout`` s).
 """
-import gc
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -34,7 +32,8 @@ from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import ParameterBinding, apply_realtime_settings, realtime_settings, run, spin
+from .node_support import (ParameterBinding, apply_realtime_settings, prefer_asynchronous_publication,
+                           realtime_settings, run, spin)
 from .params import ConfigError, load_parameters, require
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
@@ -207,10 +206,6 @@ class PlantNode(Node):
                                                   clock=self._wall_clock())
         else:
             apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory)
-            # What exists now lives as long as the node: out of the cyclic collector's
-            # scans, which otherwise take up to ~1 ms (a pass over rclpy's objects) in a tick.
-            gc.collect()
-            gc.freeze()
             self._t0_ns = self.get_clock().now().nanoseconds
             self._t0_mono = time.monotonic_ns()
             self._publish_sample(0, self._t0_ns)
@@ -449,10 +444,6 @@ class PlantNode(Node):
             diagnostics.status(f'{self.get_name()}: loop', level, message, values)))
 
 
-#: Fast DDS publication mode (environment) the realtime plant uses unless one is set.
-PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
-
-
 def configured_clock_mode(argv):
     """clock_mode as the node will see it: config/ (plant_node), then the last
     ``clock_mode:=`` in the command line's ROS arguments (read before rclpy starts)."""
@@ -467,15 +458,12 @@ def configured_clock_mode(argv):
 
 
 def main(args=None):
-    # Realtime: Fast DDS sends the samples from its own thread (ASYNCHRONOUS), so a
-    # transport that blocks (a reliable reader behind, a lock held by a DDS thread) never
-    # holds a tick: the 3 publishes cost ~80 us instead of ~130 us, p99.9 0.2 ms instead
-    # of 3 ms (docs/performance.md). Lockstep keeps the synchronous default: there the
-    # extra thread hop is on the critical path of every sample. The middleware reads this
-    # when the node is created, hence here, before the parameters exist.
-    if PUBLICATION_MODE_VARIABLE not in os.environ and \
-            configured_clock_mode(sys.argv if args is None else args) == 'realtime':
-        os.environ[PUBLICATION_MODE_VARIABLE] = 'ASYNCHRONOUS'
+    # Realtime: asynchronous publication, so a transport that blocks never holds a tick
+    # (the 3 publishes cost ~80 us instead of ~130 us, p99.9 0.2 ms instead of 3 ms).
+    # Lockstep keeps the synchronous default: there the extra thread hop is on the
+    # critical path of every sample. Decided here, before the parameters exist.
+    if configured_clock_mode(sys.argv if args is None else args) == 'realtime':
+        prefer_asynchronous_publication()
     return run(PlantNode, args)
 
 
