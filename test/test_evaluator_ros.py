@@ -252,6 +252,7 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
 @pytest.mark.parametrize('override, name', [
     ('compression:=gzip', 'compression'),
     ('metrics_period:=0.0', 'metrics_period'),
+    ('metrics_cpu_share:=1.5', 'metrics_cpu_share'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', override)

@@ -8,11 +8,11 @@ directory (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = this n
 A topic's channel is created at its first message, with the QoS its publishers offer.
 
 The callback does only that and keeps the sample messages' bytes; every ``metrics_period``
-s (wall clock) they are decoded a block at a time (:mod:`pneumatic_eval.cdr`'s vectorized
+s (wall clock) they are decoded a block at a time (:mod:`pneumatic_plant.cdr`'s vectorized
 decoders) into a :class:`pneumatic_eval.trial.TrialBuilder`, and the trial so far is
 evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
-they use at most a tenth of the time.
+they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the cores).
 
 The trial ends when ``duration`` s of sample time have been recorded (and the pressures and
 commands have caught up, or ``end_timeout`` s of wall time passed), or on SIGINT/SIGTERM:
@@ -56,7 +56,6 @@ STREAMS = {
                     lambda: interfaces.control_subscriber_qos(depth=10)),
 }
 REPORT_NAME = 'report.json'
-EVALUATION_SHARE = 0.1          # largest fraction of wall time spent evaluating
 
 
 @dataclass(frozen=True)
@@ -69,6 +68,7 @@ class EvaluatorSettings:
     compression: str
     chunk_size: int
     metrics_period: float
+    metrics_cpu_share: float
     steady_state_after: float
     end_timeout: float
 
@@ -80,6 +80,7 @@ class EvaluatorSettings:
                        compression=require(values, 'compression', str),
                        chunk_size=require(values, 'chunk_size', int),
                        metrics_period=require(values, 'metrics_period'),
+                       metrics_cpu_share=require(values, 'metrics_cpu_share'),
                        steady_state_after=require(values, 'steady_state_after'),
                        end_timeout=require(values, 'end_timeout'))
         settings.validate()
@@ -96,6 +97,9 @@ class EvaluatorSettings:
         for name in ('metrics_period', 'end_timeout'):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be > 0 s')
+        if not 0.0 < self.metrics_cpu_share <= 1.0:
+            raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
+                              'must be in (0, 1]')
         if not self.steady_state_after >= 0.0:
             raise ConfigError(f'parameter "steady_state_after" = {self.steady_state_after!r}: '
                               'must be >= 0 s')
@@ -310,7 +314,7 @@ class EvaluatorNode(Node):
         started = time.perf_counter()
         evaluation = self.evaluate()
         spent = time.perf_counter() - started
-        self._next_evaluation = now + spent / EVALUATION_SHARE
+        self._next_evaluation = now + spent / self.settings.metrics_cpu_share
         self._publish_metrics(evaluation.metrics)
 
     def _publish_metrics(self, m):
