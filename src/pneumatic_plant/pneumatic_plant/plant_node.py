@@ -168,11 +168,15 @@ class PlantNode(Node):
         self.clock_pub = (self.create_publisher(Clock, interfaces.CLOCK_TOPIC,
                                                 interfaces.clock_publisher_qos())
                           if self.lockstep else None)
-        # Deep enough that a burst from a controller catching up is counted, not lost; best
-        # effort (no acknowledgements on the loop's path; lockstep re-sends what is lost);
-        # raw bytes, decoded by cdr (a fraction of rclpy's cost for message objects).
+        # Deep enough that a burst from a controller catching up is counted, not lost; raw
+        # bytes, decoded by cdr (a fraction of rclpy's cost for message objects). Realtime:
+        # best effort, no acknowledgements on the loop's path (a lost command is a late
+        # one). Lockstep: reliable, because a lost command would be answered 50 ms later by
+        # the controller's stale-timeout 0 V, stamped with that very sample: a wrong
+        # command, seen once in a bench run with best effort (I(e,u) 2.09e-3, not 2.60e-3).
         self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(reliable=False, depth=100),
+                                 interfaces.control_subscriber_qos(reliable=self.lockstep,
+                                                                   depth=100),
                                  raw=True)
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
 
