@@ -46,6 +46,7 @@ def test_realtime_trial_tracks_with_either_plant(ros_domain, tmp_path, plant):
     (['--plant', 'emulator'], '--mode realtime'),
     (['--controllers', 'lqr'], 'unknown controller'),
     (['--duration', '0'], '--duration'),
+    (['--priority', '95'], '--priority'),
 ])
 def test_bad_options_are_refused_with_the_reason(argv, words, capsys):
     with pytest.raises(SystemExit) as exit_info:

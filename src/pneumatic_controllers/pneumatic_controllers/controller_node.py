@@ -80,14 +80,10 @@ class ControllerSettings:
 
 
 def _joint_value(msg, field, name):
-    """msg.<field>[index of ``name``] (index 0 when names are absent), or None.
-
-    ``msg``: a :class:`pneumatic_plant.cdr.JointState`."""
-    values = getattr(msg, field)
-    index = msg.name.index(name) if name in msg.name else (0 if not msg.name else None)
-    if index is None or index >= len(values):
-        return None
-    return float(values[index])
+    """``field`` of joint ``name`` in ``msg`` (a :class:`pneumatic_plant.cdr.JointState`),
+    by the contract's one rule (:meth:`~pneumatic_plant.cdr.JointState.index`), or None."""
+    index = msg.index(field, name)
+    return None if index is None else float(getattr(msg, field)[index])
 
 
 class ControllerNode(Node):

@@ -23,10 +23,9 @@ from that message's first point).
 """
 import math
 import sys
-
-import numpy as np
 from dataclasses import dataclass
 
+import numpy as np
 from rclpy.clock import Clock as RclClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock

@@ -13,11 +13,13 @@ Rules, in stamp order:
   one answered;
 * handing out sample s drops every older sample still waiting (incomplete or uncovered):
   the controller has moved on (``superseded``);
-* an incomplete sample whose first part came more than ``sync_timeout`` s (wall clock)
-  ago is dropped once a newer sample has begun to arrive (``sync_timeouts``): in realtime
-  the plant has moved on; in lockstep no newer sample comes before this one is answered,
-  so a slow part only delays the answer (the plant re-sends the sample). Samples expire
-  oldest first: the scan stops at the first one still within its time or complete;
+* incomplete samples expire oldest first: the oldest waiting sample is dropped when its
+  first part came more than ``sync_timeout`` s (wall clock) ago, it is incomplete, and a
+  newer sample has begun to arrive (``sync_timeouts``), then the next oldest, and so on,
+  up to the first that is within its time or complete (an incomplete sample behind that
+  one waits until an answer supersedes it). In realtime the plant has moved on; in
+  lockstep no newer sample comes before this one is answered, so a slow part only delays
+  the answer (the plant re-sends the sample);
 * a part of an answered sample is a repeat: for its state part the cached command is
   returned to be published again (``repeats``);
 * a part older than the last answered sample and not in the cache is ``late``, dropped;

@@ -8,7 +8,7 @@ million of them. This one works per chunk instead:
    Message Index records, one per channel.
 2. For each chunk holding a wanted channel it decompresses the chunk once and reads the
    wanted channels' Message Index records as numpy arrays of (log_time, offset).
-3. The messages of one channel are then decoded together by :mod:`pneumatic_eval.cdr`'s
+3. The messages of one channel are then decoded together by :mod:`pneumatic_plant.cdr`'s
    vectorized decoders, which gather each field at computed offsets.
 
 When the summary or the indexes are missing (a recording killed before it closed the

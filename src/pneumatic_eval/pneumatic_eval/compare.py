@@ -191,6 +191,9 @@ def parse_args(argv):
         parser.error(f'unknown controller(s) {unknown}; choose from {", ".join(CONTROLLERS)}')
     if not args.duration > 0:
         parser.error('--duration must be > 0')
+    if not 0 <= args.priority <= 89:
+        parser.error('--priority must be in [0, 89] (the plant side runs 10 above it, '
+                     'SCHED_FIFO ends at 99)')
     if args.plant == 'emulator' and args.mode != 'realtime':
         parser.error('--plant emulator runs in real time: add --mode realtime')
     return args

@@ -50,7 +50,7 @@ class Template:
     :param msg: a message whose float fields to rewrite hold distinct marker values.
     :param markers: {name: [marker values]}; each marker must occur once in the bytes.
     :param type_name: the message type; the bytes are cut to the size a subscriber
-        receives (:func:`pneumatic_eval.cdr.message_size`).
+        receives (:func:`pneumatic_plant.cdr.message_size`).
     """
 
     def __init__(self, msg, markers, type_name):

@@ -229,3 +229,27 @@ def test_joint_trajectory_arrays_match_single_decoder():
             assert np.array_equal(getattr(got, name), getattr(expected, name), equal_nan=True)
     with pytest.raises(cdr.CdrError, match='JointTrajectory message 0'):
         cdr.joint_trajectory_arrays(buf, offsets[:1], lengths[:1] - 30)
+
+
+def test_a_claimed_count_beyond_the_bytes_is_refused_before_allocating():
+    # A reference of 36 bytes claiming 2^32 - 1 points would ask numpy for ~170 GB.
+    data = bytearray(serialize_message(trajectory(0, [])))
+    data[-4:] = b'\xff\xff\xff\xff'
+    with pytest.raises(cdr.CdrError, match='cannot fit'):
+        cdr.decode_joint_trajectory(bytes(data))
+
+
+def test_one_rule_finds_a_joint_value():
+    named = cdr.decode_joint_state(serialize_message(
+        joint_state(1, names=('a', 'valve'), position=(), velocity=(), effort=(1.0, 2.0))))
+    assert named.value('effort', 'valve') == 2.0
+    assert math.isnan(named.value('effort', 'other'))      # two values, none named 'other'
+    single = cdr.decode_joint_state(serialize_message(
+        joint_state(1, names=('x',), position=(0.5,), velocity=(), effort=(3.0,))))
+    assert single.value('effort', 'valve') == 3.0            # a single value is the joint's
+    assert single.index('velocity', 'valve') is None
+    unnamed = cdr.decode_joint_state(serialize_message(
+        joint_state(1, names=(), position=(), velocity=(), effort=(4.0,))))
+    assert cdr.command_voltage(serialize_message(joint_state(
+        7, names=(), position=(), velocity=(), effort=(4.0,))), 'valve') == (7, 4.0)
+    assert unnamed.value('effort', 'valve') == 4.0

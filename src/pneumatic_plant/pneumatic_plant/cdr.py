@@ -11,7 +11,7 @@ Two ways in:
 
 * one message at a time (:func:`decode_joint_state`, :func:`decode_fluid_pressure`,
   :func:`decode_joint_trajectory`, :func:`decode_clock`, :func:`header_stamp_ns`), with
-  :mod:`struct`; used by the controller nodes (raw subscriptions) and the evaluator node;
+  :mod:`struct`; used by every node of ours on its raw subscriptions;
 * many messages of one topic at once (:func:`joint_state_arrays`,
   :func:`fluid_pressure_arrays`), with numpy: the messages lie anywhere in one byte buffer
   (a decompressed MCAP chunk) and every field is gathered at offsets computed for all
@@ -20,7 +20,9 @@ Two ways in:
   do not fit (several joints) go through the one-message decoder, so every message is
   decoded either way.
 
-Times are integer nanoseconds (``sec * 1e9 + nanosec``).
+The nodes also publish bytes built here (:func:`encode_joint_state`,
+:class:`JointStateTemplate`, :func:`encode_joint_trajectory`, ...), tested against rclpy's
+own deserializer. Times are integer nanoseconds (``sec * 1e9 + nanosec``).
 """
 import struct
 from dataclasses import dataclass
@@ -113,11 +115,26 @@ class JointState:
     velocity: tuple
     effort: tuple
 
-    def value(self, field, joint):
-        """``field`` ('position', 'velocity', 'effort') of ``joint`` (name), NaN if absent."""
+    def index(self, field, joint):
+        """Index of ``joint``'s value in ``field`` ('position', 'velocity', 'effort'), or None.
+
+        The one rule every node of ours applies (docs/interfaces.md): the index of
+        ``joint`` in ``name``; when ``name`` does not list it, a field holding a single value
+        is taken as that joint's (index 0); anything else is missing.
+        """
         values = getattr(self, field)
-        index = self.name.index(joint) if joint in self.name else 0
-        return float(values[index]) if index < len(values) else float('nan')
+        if joint in self.name:
+            index = self.name.index(joint)
+        elif len(values) == 1:
+            index = 0
+        else:
+            return None
+        return index if index < len(values) else None
+
+    def value(self, field, joint):
+        """``field`` of ``joint`` by :meth:`index`; NaN when missing."""
+        index = self.index(field, joint)
+        return float('nan') if index is None else float(getattr(self, field)[index])
 
 
 @dataclass(frozen=True)
@@ -166,8 +183,8 @@ def header_stamp_ns(data):
 
 
 # The two sample-rate decoders below are written out field by field (no _Cursor calls):
-# they run for every message on the control path, where they cost ~3-5 us instead of
-# ~6-15 us. Bounds: struct raises for a read past the end, strings and arrays are checked.
+# they run for every message on the control path, where they cost 10 us (JointState) and
+# 4 us (FluidPressure) instead of 15 and 6 us (rclpy's own: 32 and 24 us). Bounds: struct raises for a read past the end, strings and arrays are checked.
 
 def _text_at(data, start, length, end):
     """The string of ``length`` bytes (NUL included) at ``start``."""
@@ -233,6 +250,11 @@ def decode_clock(data):
     return _Cursor(data).stamp_ns()
 
 
+#: Bytes of the smallest JointTrajectoryPoint: four empty sequences and the Duration. A
+#: count beyond what the bytes can hold is refused before anything is allocated for it.
+MIN_POINT_SIZE = 4 * 4 + 8
+
+
 def _point_fields(c):
     """One JointTrajectoryPoint at the cursor: (4 sequences, time_from_start ns)."""
     fields = (c.f64_sequence(), c.f64_sequence(), c.f64_sequence(), c.f64_sequence())
@@ -249,6 +271,8 @@ def decode_joint_trajectory(data):
     stamp, frame_id = c.stamp_ns(), c.string()
     joint_names = c.strings()
     count = c.u32()
+    if count > (c.end - c.pos) // MIN_POINT_SIZE:
+        raise CdrError(f'{count} trajectory points cannot fit in {c.end} bytes')
     n_joints = len(joint_names)
     out = np.full((4, count, n_joints), np.nan)
     times = np.zeros(count, dtype=np.int64)
@@ -536,14 +560,11 @@ def encode_joint_trajectory(stamp_ns, joint_names, times_from_start_ns, position
 def command_voltage(data, joint):
     """(stamp_ns, volts) of a valve command (sensor_msgs/JointState) in CDR bytes.
 
-    The voltage is effort[index of ``joint``] (index 0 when the names are empty); NaN when
-    the message holds no such effort. :raises CdrError: when the bytes do not decode.
+    The voltage is ``effort`` of ``joint`` by :meth:`JointState.index`; NaN when the
+    message holds none. :raises CdrError: when the bytes do not decode.
     """
     msg = decode_joint_state(data)
-    index = msg.name.index(joint) if joint in msg.name else (0 if not msg.name else None)
-    if index is None or index >= len(msg.effort):
-        return msg.stamp_ns, float('nan')
-    return msg.stamp_ns, float(msg.effort[index])
+    return msg.stamp_ns, msg.value('effort', joint)
 
 
 # ---------------------------------------------------------------------------------------
@@ -639,10 +660,9 @@ def joint_state_arrays(buf, offsets, lengths, joint=None):
         except CdrError as exc:
             raise CdrError(f'JointState message {i} of {n}: {exc}') from None
         result.stamp_ns[i] = msg.stamp_ns
-        name = joint if joint in msg.name else (msg.name[0] if msg.name else None)
-        result.position[i] = msg.value('position', name)
-        result.velocity[i] = msg.value('velocity', name)
-        result.effort[i] = msg.value('effort', name)
+        result.position[i] = msg.value('position', joint)
+        result.velocity[i] = msg.value('velocity', joint)
+        result.effort[i] = msg.value('effort', joint)
     return result
 
 

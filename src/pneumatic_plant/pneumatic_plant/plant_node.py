@@ -154,7 +154,8 @@ class PlantNode(Node):
         self._binding = ParameterBinding(self, PlantSettings.from_parameters,
                                          on_change=self._on_settings, read_only=(
                                              'rate_hz', 'clock_mode', 'realtime_loop',
-                                             'executor'))
+                                             'executor', 'deadline_spin_margin',
+                                             'deadline_busy_wait'))
         settings = self._binding.value
         self.settings = settings
         self.lockstep = settings.clock_mode == 'lockstep'
