@@ -189,7 +189,8 @@ class ControllerNode(Node):
         if event == 'restart':
             self._reset_memory('the sample stamps jumped back: the plant restarted')
             self._last_stamp = None
-        self._process(now)
+        if self.sync.is_complete(stamp):
+            self._process(now)
 
     def _on_pressure(self, data, part):
         try:
@@ -199,7 +200,8 @@ class ControllerNode(Node):
             return
         now = self._now()
         self.sync.offer(msg.stamp_ns, part, msg.fluid_pressure, now)
-        self._process(now)
+        if self.sync.is_complete(msg.stamp_ns):
+            self._process(now)
 
     def _on_reference(self, data):
         self.counters['references_received'] += 1
@@ -218,6 +220,9 @@ class ControllerNode(Node):
 
     # -- the control step ------------------------------------------------------------
     def _process(self, now):
+        """Answer what is ready. Called when a part completes a sample and when a
+        reference arrives (nothing else can make a sample ready); expiry of incomplete
+        samples runs here and in the watchdog."""
         sync = self.sync
         sync.expire(now)
         for stamp, parts in sync.take_ready(self.reference.covers):

@@ -151,6 +151,10 @@ class SampleSync:
         if self.last_answered is None or stamp_ns > self.last_answered:
             self.last_answered = stamp_ns
 
+    def is_complete(self, stamp_ns):
+        """True when every part of the waiting sample ``stamp_ns`` is in."""
+        return stamp_ns in self._complete
+
     def waiting(self):
         """Stamps waiting, oldest first."""
         return list(self._stamps)

@@ -116,3 +116,14 @@ def test_expiry_goes_oldest_first_and_keeps_complete_samples():
     sync.offer(3 * MS, 'p1', 3e5, now=0.01)
     assert sync.expire(now=0.01) == 1               # sample 0; stops at complete sample 1
     assert sync.waiting() == [MS, 2 * MS, 3 * MS]
+
+
+def test_is_complete_tells_when_the_last_part_came_in():
+    sync = SampleSync(0.002, 0.05)
+    sync.offer(MS, 'p2', 2e5, now=0.0)
+    sync.offer(MS, 'state', (0.1, 0.0), now=0.0)
+    assert not sync.is_complete(MS)
+    sync.offer(MS, 'p1', 3e5, now=0.0)
+    assert sync.is_complete(MS)
+    sync.take_ready(everything)
+    assert not sync.is_complete(MS)              # answered: no longer waiting
