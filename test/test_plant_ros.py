@@ -3,6 +3,7 @@ import math
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
@@ -149,3 +150,22 @@ def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', override)
     assert plant.wait(timeout=30) == 2
     assert f'"{name}"' in plant.output()
+
+
+@pytest.mark.parametrize('mode, reliability', [('lockstep', ReliabilityPolicy.RELIABLE),
+                                               ('realtime', ReliabilityPolicy.BEST_EFFORT)])
+def test_command_subscription_is_reliable_in_lockstep_only(ros, launch, mode, reliability):
+    """In lockstep a lost command would be answered by the controller's stale-timeout 0 V
+    for the very sample the plant waits for; in realtime, acknowledgements would only add
+    work to the loop's path (docs/interfaces.md, QoS)."""
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', f'clock_mode:={mode}',
+                   '-p', 'lockstep_subscribers:=1')
+
+    def plant_subscription():
+        topic = '/' + interfaces.COMMAND_TOPIC
+        infos = [i for i in ros.node.get_subscriptions_info_by_topic(topic)
+                 if i.node_name == 'plant_node']
+        return infos[0] if infos else None
+
+    assert ros.spin_until(plant_subscription, timeout=30), plant.output()
+    assert plant_subscription().qos_profile.reliability == reliability
