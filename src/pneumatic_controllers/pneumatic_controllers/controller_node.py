@@ -138,7 +138,8 @@ class ControllerNode(Node):
                                  control_qos, raw=True)
         for index, topic in enumerate(interfaces.PRESSURE_TOPICS):
             self.create_subscription(
-                FluidPressure, topic, lambda data, part=f'p{index + 1}': self._on_pressure(data, part),
+                FluidPressure, topic,
+                lambda data, part=f'p{index + 1}': self._on_pressure(data, part),
                 control_qos, raw=True)
         self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
                                  interfaces.reference_qos(), raw=True)

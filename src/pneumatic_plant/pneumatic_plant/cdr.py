@@ -184,7 +184,8 @@ def header_stamp_ns(data):
 
 # The two sample-rate decoders below are written out field by field (no _Cursor calls):
 # they run for every message on the control path, where they cost 10 us (JointState) and
-# 4 us (FluidPressure) instead of 15 and 6 us (rclpy's own: 32 and 24 us). Bounds: struct raises for a read past the end, strings and arrays are checked.
+# 4 us (FluidPressure) instead of 15 and 6 us (rclpy's own: 32 and 24 us). Bounds: struct
+# raises for a read past the end, strings and arrays are checked.
 
 def _text_at(data, start, length, end):
     """The string of ``length`` bytes (NUL included) at ``start``."""

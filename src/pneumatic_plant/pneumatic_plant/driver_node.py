@@ -19,8 +19,8 @@ from std_srvs.srv import Trigger
 
 from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
-from .node_support import (ParameterBinding, apply_realtime_settings, prefer_asynchronous_publication,
-                           realtime_settings, run)
+from .node_support import (ParameterBinding, apply_realtime_settings,
+                           prefer_asynchronous_publication, realtime_settings, run)
 from .sample_publisher import SamplePublisher
 from .transport import UdpTransport
 

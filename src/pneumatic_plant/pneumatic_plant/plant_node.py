@@ -32,8 +32,8 @@ from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import (ParameterBinding, apply_realtime_settings, prefer_asynchronous_publication,
-                           realtime_settings, run, spin)
+from .node_support import (ParameterBinding, apply_realtime_settings,
+                           prefer_asynchronous_publication, realtime_settings, run, spin)
 from .params import ConfigError, load_parameters, require
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
