@@ -559,9 +559,19 @@ def run_offline(controller, simulated_s=OFFLINE_SIM_S):
     started, cpu_started = time.perf_counter(), time.process_time()
     result = closed_loop.run(law, profile, params, simulated_s)
     seconds, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    # The simulator alone on the same trajectory: the loop's voltages replayed open loop
+    # give the same states, so the same sub-steps, without the law and the loop around it.
+    from pneumatic_plant.simulator import Simulator
+    simulator = Simulator(params, 1e-3)
+    voltages = result.voltage.tolist()
+    replay_started = time.perf_counter()
+    for voltage in voltages:
+        simulator.step(voltage)
+    replay_seconds = time.perf_counter() - replay_started
     return {'controller': CONTROLLERS[controller], 'simulated_s': simulated_s,
             'wall_s': round(seconds, 3), 'realtime_factor': simulated_s / seconds,
             'cpu_realtime_factor': simulated_s / cpu,
+            'simulator_only_realtime_factor': simulated_s / replay_seconds,
             'steady_max_abs_error_m': result.steady_state()[0]}
 
 
@@ -676,8 +686,10 @@ def format_table(figures):
                      'CPU s per simulated s, start-up included)')
     if 'offline' in figures:
         f = figures['offline']
-        lines.append(f'offline core ({f["simulated_s"]:g} s): {f["realtime_factor"]:.1f}x real time '
-                     f'({f["cpu_realtime_factor"]:.1f}x per CPU second)')
+        lines.append(f'offline core ({f["simulated_s"]:g} s, simulator + law): '
+                     f'{f["realtime_factor"]:.1f}x real time ({f["cpu_realtime_factor"]:.1f}x '
+                     f'per CPU second); the simulator alone on the same trajectory '
+                     f'{f["simulator_only_realtime_factor"]:.1f}x')
     if 'analysis' in figures:
         f = figures['analysis']
         lines.append(f'analysis: bag_reader {f["messages_per_second"]:,.0f} msg/s '
