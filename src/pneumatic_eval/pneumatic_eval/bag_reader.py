@@ -617,34 +617,3 @@ def read_bag(path, topics=Topics(), namespace=None):
                      truncated=truncated, problem='; '.join(problems),
                      read_seconds=time.perf_counter() - started, namespace=namespace,
                      warnings=warnings)
-
-
-def benchmark_reader(path, topics=Topics(), namespace=None, compare_rosbags=True):
-    """Read speed on the bag at ``path``: this reader against rosbags deserializing each.
-
-    :returns: {'messages': n, 'seconds': s, 'messages_per_second': r, and the same with a
-        ``rosbags_`` prefix when ``compare_rosbags``}; both read the same topics.
-    """
-    recording = read_bag(path, topics, namespace)
-    result = {'bag': str(path), 'messages': recording.messages_read,
-              'seconds': recording.read_seconds,
-              'messages_per_second': recording.messages_per_second,
-              'bytes': sum(f.stat().st_size for f in recording.files)}
-    if compare_rosbags:
-        from rosbags.highlevel import AnyReader
-        wanted = set(recording.topics.values())
-        started = time.perf_counter()
-        count = failed = 0
-        with AnyReader([Path(path)]) as reader:
-            connections = [c for c in reader.connections if c.topic in wanted]
-            for connection, _, raw in reader.messages(connections=connections):
-                try:
-                    reader.deserialize(raw, connection.msgtype)
-                    count += 1
-                except Exception:  # noqa: BLE001 - counted, the speed is what is measured
-                    failed += 1
-        seconds = time.perf_counter() - started
-        result.update(rosbags_messages=count, rosbags_failed=failed, rosbags_seconds=seconds,
-                      rosbags_messages_per_second=(count + failed) / seconds)
-        result['speedup'] = result['messages_per_second'] / result['rosbags_messages_per_second']
-    return result

@@ -575,32 +575,11 @@ def run_offline(controller, simulated_s=OFFLINE_SIM_S):
             'steady_max_abs_error_m': result.steady_state()[0]}
 
 
-def rosbags_rate(bag, topics, time_limit):
-    """rosbags deserializing every message of ``topics`` from the bag's start, for at most
-    ``time_limit`` s (None: all): (messages, failed, seconds, complete)."""
-    from rosbags.highlevel import AnyReader
-    count = failed = 0
-    complete = True
-    started = time.perf_counter()
-    with AnyReader([Path(bag)]) as reader:
-        connections = [c for c in reader.connections if c.topic in topics]
-        for connection, _, raw in reader.messages(connections=connections):
-            try:
-                reader.deserialize(raw, connection.msgtype)
-                count += 1
-            except Exception:  # noqa: BLE001 - counted; the speed is what is measured
-                failed += 1
-            if time_limit is not None and (count + failed) % 1000 == 0 and \
-                    time.perf_counter() - started > time_limit:
-                complete = False
-                break
-    return count, failed, time.perf_counter() - started, complete
-
-
 def run_analysis(work_dir, minutes, bag=None, rosbags_seconds=15.0):
     """analyze's reader on a bag of ``minutes`` at 1 kHz, and the rosbags baseline."""
     from . import synthetic
     from .bag_reader import read_bag
+    from .reader_benchmark import rosbags_rate
     figures = {}
     if bag is None:
         bag = Path(work_dir) / 'synthetic'

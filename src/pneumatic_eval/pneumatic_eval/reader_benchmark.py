@@ -1,4 +1,5 @@
-"""Read-speed benchmark of :mod:`pneumatic_eval.bag_reader` on a synthetic bag.
+"""Read-speed benchmark of :mod:`pneumatic_eval.bag_reader` on a synthetic bag (and the
+rosbags baseline reader that ``bench`` uses too).
 
     python -m pneumatic_eval.reader_benchmark [--duration 600] [--bag DIR] [--no-rosbags]
 
@@ -14,7 +15,48 @@ import time
 from pathlib import Path
 
 from . import synthetic
-from .bag_reader import BagError, benchmark_reader
+from .bag_reader import BagError, Topics, read_bag
+
+
+def rosbags_rate(bag, topics, time_limit):
+    """rosbags deserializing every message of ``topics`` from the bag's start, for at most
+    ``time_limit`` s (None: all): (messages, failed, seconds, complete)."""
+    from rosbags.highlevel import AnyReader
+    count = failed = 0
+    complete = True
+    started = time.perf_counter()
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic in topics]
+        for connection, _, raw in reader.messages(connections=connections):
+            try:
+                reader.deserialize(raw, connection.msgtype)
+                count += 1
+            except Exception:  # noqa: BLE001 - counted; the speed is what is measured
+                failed += 1
+            if time_limit is not None and (count + failed) % 1000 == 0 and \
+                    time.perf_counter() - started > time_limit:
+                complete = False
+                break
+    return count, failed, time.perf_counter() - started, complete
+
+
+def benchmark_reader(path, topics=Topics(), namespace=None, compare_rosbags=True):
+    """Read speed on the bag at ``path``: bag_reader against rosbags deserializing each.
+
+    :returns: {'messages': n, 'seconds': s, 'messages_per_second': r, and the same with a
+        ``rosbags_`` prefix when ``compare_rosbags``}; both read the same topics.
+    """
+    recording = read_bag(path, topics, namespace)
+    result = {'bag': str(path), 'messages': recording.messages_read,
+              'seconds': recording.read_seconds,
+              'messages_per_second': recording.messages_per_second,
+              'bytes': sum(f.stat().st_size for f in recording.files)}
+    if compare_rosbags:
+        count, failed, seconds, _ = rosbags_rate(path, set(recording.topics.values()), None)
+        result.update(rosbags_messages=count, rosbags_failed=failed, rosbags_seconds=seconds,
+                      rosbags_messages_per_second=(count + failed) / seconds)
+        result['speedup'] = result['messages_per_second'] / result['rosbags_messages_per_second']
+    return result
 
 
 def main(argv=None):
