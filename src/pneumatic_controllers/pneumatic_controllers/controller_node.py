@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory
 from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
     LogThrottle, ParameterBinding, apply_realtime_settings, realtime_settings)
-from pneumatic_plant.params import ConfigError, load_parameters, require
+from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
 
 from .sample_sync import SampleSync
 from .trajectory import ReferenceBuffer
@@ -69,10 +69,7 @@ class ControllerSettings:
                        require(values, 'controller.stale_timeout'),
                        require(values, 'controller.sync_timeout'),
                        require(values, 'controller.diagnostics_decimation', int))
-        for name in ('stale_timeout', 'sync_timeout'):
-            value = getattr(settings, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f'parameter "controller.{name}" = {value!r}: must be > 0 s')
+        check_durations(settings, ('stale_timeout', 'sync_timeout'), prefix='controller.')
         if settings.diagnostics_decimation < 1:
             raise ConfigError('parameter "controller.diagnostics_decimation" = '
                               f'{settings.diagnostics_decimation!r}: must be >= 1')

@@ -21,7 +21,6 @@ taken raw (a /clock that does not decode is counted, ``malformed_clock``).
 A parameter change applies from the next message on (the new profile replaces the old
 from that message's first point).
 """
-import math
 import sys
 from dataclasses import dataclass
 
@@ -34,7 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
     ParameterBinding, apply_realtime_settings, realtime_settings, run)
-from pneumatic_plant.params import ConfigError, load_parameters, require
+from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
 
 from . import profiles
 
@@ -56,10 +55,7 @@ class ReferenceSettings:
     def from_parameters(cls, values):
         settings = cls(profiles.from_parameters(values), require(values, 'sample_period'),
                        require(values, 'horizon'), require(values, 'publish_period'))
-        for name in ('sample_period', 'horizon', 'publish_period'):
-            value = getattr(settings, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f'parameter "{name}" = {value!r}: must be > 0 s')
+        check_durations(settings, ('sample_period', 'horizon', 'publish_period'))
         if settings.sample_period < 1e-6:
             raise ConfigError(f'parameter "sample_period" = {settings.sample_period!r}: '
                               'must be >= 1e-6 s')

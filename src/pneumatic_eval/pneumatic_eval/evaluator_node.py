@@ -39,7 +39,7 @@ from trajectory_msgs.msg import JointTrajectory
 from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.node_support import ParameterBinding, run
-from pneumatic_plant.params import ConfigError, require
+from pneumatic_plant.params import ConfigError, check_durations, require
 
 from . import trial
 from .mcap_recorder import COMPRESSIONS, BagRecorder, QosProfile, RecorderError
@@ -94,9 +94,7 @@ class EvaluatorSettings:
             raise ConfigError(f'parameter "chunk_size" = {self.chunk_size!r}: must be > 0 bytes')
         if not self.duration >= 0.0:
             raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        for name in ('metrics_period', 'end_timeout'):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be > 0 s')
+        check_durations(self, ('metrics_period', 'end_timeout'))
         if not 0.0 < self.metrics_cpu_share <= 1.0:
             raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
                               'must be in (0, 1]')

@@ -5,6 +5,7 @@ config/nodes.yaml for each node's settings). A parameter file maps node names to
 ``ros__parameters``; ``/**`` applies to every node. Nested mappings flatten to dotted
 names, as ROS 2 does: ``model: {mass: 5.8}`` is the parameter ``model.mass``.
 """
+import math
 import os
 from pathlib import Path
 
@@ -86,6 +87,15 @@ def load_parameters(node_name, files=None):
         for key in ('/**', node_name, '/' + node_name):
             values.update(nodes.get(key, {}))
     return values
+
+
+def check_durations(owner, names, prefix=''):
+    """Each ``getattr(owner, name)`` must be a finite time > 0 s; else ConfigError naming
+    parameter ``prefix + name``."""
+    for name in names:
+        value = getattr(owner, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f'parameter "{prefix}{name}" = {value!r}: must be > 0 s')
 
 
 def require(values, name, kind=float):

@@ -34,7 +34,7 @@ from .loop_stats import PeriodStats
 from .model import AxisParameters
 from .node_support import (ParameterBinding, apply_realtime_settings,
                            prefer_asynchronous_publication, realtime_settings, run, spin)
-from .params import ConfigError, load_parameters, require
+from .params import ConfigError, check_durations, load_parameters, require
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
@@ -121,10 +121,8 @@ class PlantSettings:
         if self.clock_mode not in CLOCK_MODES:
             raise ConfigError(f'parameter "clock_mode" = {self.clock_mode!r}: must be one of '
                               + ', '.join(CLOCK_MODES))
-        for name in ('command_timeout', 'diagnostics_period', 'lockstep_timeout',
-                     'lockstep_resend_period'):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: must be > 0 s')
+        check_durations(self, ('command_timeout', 'diagnostics_period', 'lockstep_timeout',
+                               'lockstep_resend_period'))
         if not self.duration >= 0.0:
             raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
         if self.lockstep_subscribers < 0:

@@ -128,3 +128,12 @@ def test_require_bool_takes_booleans_and_their_text_only():
     for bad in (1, 0.0, 'no', None):
         with pytest.raises(ConfigError, match='"flag"'):
             require({'flag': bad}, 'flag', bool)
+
+
+def test_durations_must_be_finite_and_positive():
+    from types import SimpleNamespace
+    from pneumatic_plant.params import check_durations
+    check_durations(SimpleNamespace(a=0.5, b=1e-6), ('a', 'b'))
+    for bad in (0.0, -1.0, float('inf'), float('nan')):
+        with pytest.raises(ConfigError, match=r'"x\.a" = .*must be > 0 s'):
+            check_durations(SimpleNamespace(a=bad), ('a',), prefix='x.')
