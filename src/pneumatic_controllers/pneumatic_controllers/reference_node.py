@@ -109,7 +109,7 @@ class ReferenceNode(Node):
         self.malformed_clock = 0
         if self.sim_time:
             self.create_subscription(Clock, interfaces.CLOCK_TOPIC, self._on_clock,
-                                     interfaces.clock_publisher_qos(), raw=True)
+                                     interfaces.clock_subscriber_qos(), raw=True)
             self.create_timer(RESEND_PERIOD, self._resend_if_stalled, clock=wall)
         else:
             self.create_timer(self.settings.publish_period,

@@ -86,6 +86,13 @@ def reference_qos():
 
 
 def clock_publisher_qos():
-    """QoS of ``/clock`` as the plant publishes it: reliable so a recorder can take it;
-    rclpy's own time source subscribes best effort, depth 1, which is compatible."""
+    """QoS of ``/clock`` as the plant publishes it: reliable, keep last
+    SAMPLE_HISTORY_DEPTH like the samples, so a recorder that falls behind loses none (with
+    10, a recorder 10 messages behind in a fast lockstep run lost some); rclpy's own time
+    source subscribes best effort, depth 1, which is compatible."""
+    return control_subscriber_qos(reliable=True, depth=SAMPLE_HISTORY_DEPTH)
+
+
+def clock_subscriber_qos():
+    """QoS of a node that follows ``/clock`` (reference_node): reliable, depth 10."""
     return control_subscriber_qos(reliable=True, depth=10)
