@@ -350,6 +350,7 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     # device watchdog does not trip) and says so once.
     warnings = r.driver.output().count('no valve command for')
     keepalives = topics.counter('sent_keepalive')
+    trips = topics.counter('device_watchdog_trips')   # a stall of the machine may trip it
     smc.stop(signal.SIGKILL)
     t_kill = time.monotonic()
 
@@ -362,7 +363,7 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     r.wait(device_at_zero, what='keep-alive 0 V frames applied by the device')
     values = topics.diagnostics[2]
     assert values['device_watchdog_tripped'] == 'False'
-    assert int(values['device_watchdog_trips']) == 0
+    assert int(values['device_watchdog_trips']) == trips
     assert int(values['command_timeouts']) >= 1
     r.wait(lambda: r.driver.output().count('no valve command for') > warnings,
            what='the warning')

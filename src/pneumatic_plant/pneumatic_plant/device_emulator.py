@@ -166,7 +166,14 @@ class EmulatorCore:
     # -- sampling --------------------------------------------------------------------
     def tick(self, now_s, periods=1):
         """One period at device time ``now_s`` (s since start): commands, watchdog, model
-        over ``periods`` periods (> 1 after a late wake-up), one sensor frame."""
+        over ``periods`` periods (> 1 after a late wake-up), one sensor frame.
+
+        A late wake-up is this process stalling, which a device's own loop does not do: it
+        sent no frame in the ``periods - 1`` missed periods, so the host had none to answer,
+        and that time does not count against the watchdog.
+        """
+        if periods > 1 and self._last_command_s is not None:
+            self._last_command_s += (periods - 1) * self.settings.period
         self.receive_commands(now_s)
         self.check_watchdog(now_s)
         for _ in range(periods):

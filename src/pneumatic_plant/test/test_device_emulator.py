@@ -75,6 +75,24 @@ def test_watchdog_zeroes_the_valve_when_commands_stop_and_reports_it():
     assert not link.frames()[-1].status & SensorStatus.WATCHDOG_TRIPPED
 
 
+def test_a_stall_of_the_emulator_itself_does_not_trip_the_watchdog():
+    """The host cannot answer frames that were never sent: after a 0.5 s late wake-up the
+    watchdog still waits its 20 ms of frames without a command."""
+    emulator, link = make_emulator(watchdog_timeout=0.02)
+    link.inbox.append(command(1, 4.0))
+    emulator.tick(0.0)
+    emulator.tick(0.5, periods=500)              # woke up 499 periods late
+    assert link.frames()[-1].applied_voltage_mv == 4000
+    assert emulator.counters.watchdog_trips == 0
+    for k in range(1, 16):                       # as after a command at 0.499 s: held
+        emulator.tick(0.5 + k * 1e-3)
+    assert emulator.counters.watchdog_trips == 0
+    for k in range(16, 26):                      # ... until 20 ms after that
+        emulator.tick(0.5 + k * 1e-3)
+    assert emulator.counters.watchdog_trips == 1
+    assert link.frames()[-1].applied_voltage_mv == 0
+
+
 def test_invalid_or_old_commands_neither_apply_nor_feed_the_watchdog():
     emulator, link = make_emulator(watchdog_timeout=0.005)
     link.inbox.append(command(10, 3.0))
