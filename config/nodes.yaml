@@ -145,6 +145,8 @@ evaluator_node:
     duration: 0.0                # s of sample time (state stamps) to record; 0 = until stopped
     compression: zstd            # zstd | lz4 | none
     chunk_size: 1048576          # bytes of uncompressed messages per chunk
+    take_period: 0.01            # s (wall clock) between takes of the messages waiting in the recorded
+                                 # topics' histories (10 s deep at 1 kHz); read-only
     metrics_period: 0.5          # s (wall clock) between published metrics, at most...
     metrics_cpu_share: 0.02      # ...and evaluating the trial so far takes at most this share of a core
                                  # (the whole trial is evaluated each time: ~165 ms for 60 s at 1 kHz)

@@ -3,6 +3,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pneumatic_eval import bag_reader
+from pneumatic_eval.polled_subscription import PolledSubscription
 from pneumatic_eval.processes import executable
-from pneumatic_plant import interfaces
+from pneumatic_plant import cdr, interfaces
 
 pytestmark = pytest.mark.ros
 
@@ -61,6 +63,19 @@ def clock_values(bag):
         return np.array([reader.deserialize(raw, c.msgtype).clock.sec * 1_000_000_000
                          + reader.deserialize(raw, c.msgtype).clock.nanosec
                          for c, _, raw in reader.messages(connections=connections)])
+
+
+def log_times(bag):
+    """(log times in file order, {topic: (log times, publish times)}) of every message."""
+    order, per_topic = [], {}
+    with open(Path(bag) / f'{Path(bag).name}_0.mcap', 'rb') as stream:
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+            order.append(message.log_time)
+            logs, stamps = per_topic.setdefault(channel.topic, ([], []))
+            logs.append(message.log_time)
+            stamps.append(message.publish_time)
+    return np.array(order), {topic: (np.array(logs), np.array(stamps))
+                             for topic, (logs, stamps) in per_topic.items()}
 
 
 def plant_reports(bag):
@@ -144,6 +159,20 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
                     for t in ('/clock', '/state', '/chamber_1/pressure', '/chamber_2/pressure')}
     for topic, counted in multiplicity.items():
         assert np.array_equal(counted, multiplicity['/state']), topic
+    # Log time = the simulated time of the last /clock received before the message: on
+    # every topic a /clock value, in order. (How far it runs ahead of a sample's stamp
+    # depends on the transports: /clock, a fixed-size type, may travel by Fast DDS data
+    # sharing and the samples by shared memory; it is printed, not asserted.)
+    _, per_topic = log_times(bag)
+    clock_logs = per_topic['/clock'][0]
+    for topic in ('/state', '/chamber_1/pressure', '/chamber_2/pressure', '/valve/command'):
+        logs, stamps = per_topic[topic]
+        taken = logs >= clock_logs[0]                     # from the first /clock taken on
+        logs, stamps = logs[taken], stamps[taken]
+        assert np.all(np.isin(logs, clock_logs)) and np.all(np.diff(logs) >= 0), topic
+        ahead = np.percentile((logs - stamps) * 1e-6, [50, 99, 100])
+        print(f'{topic}: log time - stamp p50 / p99 / max {ahead[0]:.0f} / {ahead[1]:.0f} / '
+              f'{ahead[2]:.0f} ms')
     final = [published for published, seconds in plant_reports(bag) if seconds == 1.0]
     if final:        # the plant's last report, sent as it stops, made it into the bag
         assert max(final) == counts['/state']
@@ -167,6 +196,38 @@ def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
     assert assert_nothing_lost_between_reports(bag, plant_reports(bag)) > 1000
     report = json.loads((bag / 'report.json').read_text())
     assert report['metrics'] == analyze_json(bag, tmp_path)['metrics']
+    # Log time = when the middleware received the message (system clock, as the plant's
+    # stamps): after its stamp, in order on each topic, and the bag in receive order across
+    # topics (the evaluator merges each take; a message received while a take runs can
+    # land in the next one, slightly out of order).
+    order, per_topic = log_times(bag)
+    for topic in ('/state', '/chamber_1/pressure', '/chamber_2/pressure', '/valve/command'):
+        logs, stamps = per_topic[topic]
+        assert np.all(np.diff(logs) >= 0), topic
+        assert np.all((logs - stamps >= 0) & (logs - stamps < 1_000_000_000)), topic
+    assert np.sum(np.diff(order) < 0) <= 1e-3 * len(order)
+
+
+def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
+    node = ros.node
+    qos = interfaces.recorder_subscriber_qos()
+    polled = PolledSubscription(node, JointState, 'polled_test', qos)
+    assert polled.topic_name == '/polled_test'
+    pub = node.create_publisher(JointState, 'polled_test', qos)
+    assert ros.spin_until(lambda: pub.get_subscription_count() == 1, 30)
+    sent = []
+    for k in range(50):
+        msg = JointState(name=[interfaces.JOINT_NAME], position=[float(k)])
+        interfaces.set_stamp(msg.header.stamp, k)
+        sent.append(time.time_ns())
+        pub.publish(msg)
+    taken = []
+    assert ros.spin_until(lambda: taken.extend(polled.take()) or len(taken) >= 50, 30)
+    assert [cdr.header_stamp_ns(data) for data, _ in taken] == list(range(50))
+    received = np.array([t for _, t in taken])
+    assert np.all(received >= np.array(sent)) and np.all(np.diff(received) >= 0)
+    assert polled.take() == []
+    polled.destroy()
 
 
 def _sample_publishers(ros):

@@ -1,15 +1,19 @@
 """evaluator_node: records every contract topic into an MCAP bag and reports I(e, u).
 
-Subscribes (raw: the callbacks get the serialized bytes) to ``state``, both chamber
-pressures, ``valve/command``, ``reference``, ``/clock`` and ``/diagnostics`` with the
-recorder's QoS (reliable, depth interfaces.SAMPLE_HISTORY_DEPTH), and writes each message's bytes unchanged into a bag
-directory (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = this node's clock
-(simulated time with ``use_sim_time:=true``), publish time = the header stamp in the bytes.
-A topic's channel is created at its first message, with the QoS its publishers offer.
+Subscribes to ``state``, both chamber pressures, ``valve/command``, ``reference``,
+``/clock`` and ``/diagnostics`` with the recorder's QoS (reliable, depth
+interfaces.SAMPLE_HISTORY_DEPTH). Every ``take_period`` s (wall clock) it takes the messages
+waiting in those subscriptions (:class:`pneumatic_eval.polled_subscription.PolledSubscription`:
+serialized bytes, no executor callback per message), merges them in the order they were
+received, and writes each message's bytes unchanged into a bag directory
+(:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = when the middleware received
+it, on the system clock, or with ``use_sim_time:=true`` the simulated time of the last
+``/clock`` received before it; publish time = the header stamp in the bytes. A topic's
+channel is created at its first message, with the QoS its publishers offer.
 
-The callback does only that and keeps the sample messages' bytes; every ``metrics_period``
-s (wall clock) they are decoded a block at a time (:mod:`pneumatic_plant.cdr`'s vectorized
-decoders) into a :class:`pneumatic_eval.trial.TrialBuilder`, and the trial so far is
+The sample messages' bytes are kept; every ``metrics_period`` s (wall clock) they are
+decoded a block at a time (:mod:`pneumatic_plant.cdr`'s vectorized decoders) into a
+:class:`pneumatic_eval.trial.TrialBuilder`, and the trial so far is
 evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
 they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the cores).
@@ -25,7 +29,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from functools import partial
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +47,7 @@ from pneumatic_plant.params import ConfigError, check_durations, require
 
 from . import trial
 from .mcap_recorder import COMPRESSIONS, BagRecorder, QosProfile, RecorderError
+from .polled_subscription import PolledSubscription
 
 #: role -> (topic, message class, the contract's offered QoS when no publisher is known).
 STREAMS = {
@@ -67,6 +72,7 @@ class EvaluatorSettings:
     duration: float
     compression: str
     chunk_size: int
+    take_period: float
     metrics_period: float
     metrics_cpu_share: float
     steady_state_after: float
@@ -79,6 +85,7 @@ class EvaluatorSettings:
                        duration=require(values, 'duration'),
                        compression=require(values, 'compression', str),
                        chunk_size=require(values, 'chunk_size', int),
+                       take_period=require(values, 'take_period'),
                        metrics_period=require(values, 'metrics_period'),
                        metrics_cpu_share=require(values, 'metrics_cpu_share'),
                        steady_state_after=require(values, 'steady_state_after'),
@@ -94,7 +101,7 @@ class EvaluatorSettings:
             raise ConfigError(f'parameter "chunk_size" = {self.chunk_size!r}: must be > 0 bytes')
         if not self.duration >= 0.0:
             raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        check_durations(self, ('metrics_period', 'end_timeout'))
+        check_durations(self, ('take_period', 'metrics_period', 'end_timeout'))
         if not 0.0 < self.metrics_cpu_share <= 1.0:
             raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
                               'must be in (0, 1]')
@@ -122,7 +129,7 @@ class EvaluatorNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(
             self, EvaluatorSettings.from_parameters, on_change=self._on_settings,
-            read_only=('output', 'duration', 'compression', 'chunk_size'))
+            read_only=('output', 'duration', 'compression', 'chunk_size', 'take_period'))
         self.settings = self._binding.value
         output = Path(self.settings.output) if self.settings.output else default_output()
         try:
@@ -152,13 +159,13 @@ class EvaluatorNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         qos = interfaces.recorder_subscriber_qos()
-        self._topics = {}
-        for role, (topic, msg_type, _) in STREAMS.items():
-            sub = self.create_subscription(msg_type, topic, partial(self._on_message, role),
-                                           qos, raw=True)
-            self._topics[role] = sub.topic_name
+        self._recorded = {role: PolledSubscription(self, msg_type, topic, qos)
+                               for role, (topic, msg_type, _) in STREAMS.items()}
+        self._topics = {role: sub.topic_name for role, sub in self._recorded.items()}
+        self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_time = self.get_clock().ros_time_is_active
+        self._sim_now_ns = None         # the last /clock taken (simulated time)
         self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
         self.get_logger().info(f'recording into {self.recorder.directory}'
                                + (f' for {self.settings.duration:g} s of sample time'
@@ -181,22 +188,40 @@ class EvaluatorNode(Node):
                 offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
         return self._channels[role]
 
-    def _now_ns(self):
-        """Receive time: the ROS clock (simulated time under use_sim_time).
+    def _take(self):
+        """Record every message waiting, in the order they were received."""
+        if self._finished:
+            return
+        waiting = []
+        for role, sub in self._recorded.items():
+            waiting.extend((received_ns, role, data) for data, received_ns in sub.take())
+        waiting.sort(key=itemgetter(0))
+        for received_ns, role, data in waiting:
+            self._on_message(role, data, received_ns)
+
+    def _log_time_ns(self, role, stamp, received_ns):
+        """Receive time on the ROS clock: the middleware's receive time, or under
+        use_sim_time the last /clock received before the message (this one, for /clock).
 
         Whether simulated time is active is read every 50 ms (:meth:`_on_housekeeping`), not per
         message: rclpy's property costs a few microseconds, 4000 times a second."""
-        return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+        if not self._sim_time:
+            return received_ns
+        if role == 'clock' and stamp is not None:
+            self._sim_now_ns = stamp
+        if self._sim_now_ns is None:          # no /clock taken yet: the node's clock
+            return self.get_clock().now().nanoseconds
+        return self._sim_now_ns
 
-    def _on_message(self, role, data):
+    def _on_message(self, role, data, received_ns):
         """Record the bytes; keep a sample's bytes for the next decoding in a block."""
         if self._finished:
             return
-        log_ns = self._now_ns()
         try:
             stamp = cdr.decode_clock(data) if role == 'clock' else cdr.header_stamp_ns(data)
         except cdr.CdrError:
             stamp = None
+        log_ns = self._log_time_ns(role, stamp, received_ns)
         try:
             self.recorder.write(self._channel(role), data, log_ns,
                                 None if role == 'clock' else stamp)
@@ -359,7 +384,13 @@ class EvaluatorNode(Node):
         if self._closed:
             return
         self._closed = True
+        try:
+            self._take()                   # what arrived since the last take
+        except Exception:  # noqa: BLE001 - a take can fail once the context is shut down
+            pass
         self._finished = True
+        for sub in self._recorded.values():
+            sub.destroy()
         try:
             evaluation = self.evaluate()
             self._publish_metrics(evaluation.metrics)
