@@ -165,11 +165,13 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
     # sharing and the samples by shared memory; it is printed, not asserted.)
     _, per_topic = log_times(bag)
     clock_logs = per_topic['/clock'][0]
+    assert np.all(np.diff(clock_logs) >= 0)
     for topic in ('/state', '/chamber_1/pressure', '/chamber_2/pressure', '/valve/command'):
         logs, stamps = per_topic[topic]
-        taken = logs >= clock_logs[0]                     # from the first /clock taken on
+        assert np.all(np.diff(logs) >= 0), topic
+        taken = logs > 0                      # 0 before the evaluator's first /clock
         logs, stamps = logs[taken], stamps[taken]
-        assert np.all(np.isin(logs, clock_logs)) and np.all(np.diff(logs) >= 0), topic
+        assert np.all(np.isin(logs, clock_logs)), topic
         ahead = np.percentile((logs - stamps) * 1e-6, [50, 99, 100])
         print(f'{topic}: log time - stamp p50 / p99 / max {ahead[0]:.0f} / {ahead[1]:.0f} / '
               f'{ahead[2]:.0f} ms')
@@ -198,8 +200,8 @@ def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
     assert report['metrics'] == analyze_json(bag, tmp_path)['metrics']
     # Log time = when the middleware received the message (system clock, as the plant's
     # stamps): after its stamp, in order on each topic, and the bag in receive order across
-    # topics (the evaluator merges each take; a message received while a take runs can
-    # land in the next one, slightly out of order).
+    # topics (each take is merged; the last 5 ms wait for the next take, since a message is
+    # stamped a little before it can be taken; a longer lag leaves an inversion).
     order, per_topic = log_times(bag)
     for topic in ('/state', '/chamber_1/pressure', '/chamber_2/pressure', '/valve/command'):
         logs, stamps = per_topic[topic]

@@ -1,7 +1,7 @@
 """bench: performance figures of this machine's 1 kHz loop, ours beside the naive way.
 
     ros2 run pneumatic_eval bench [--duration 60] [--controller smc] [--json FILE]
-        [--parts realtime,lockstep,offline,analysis] [--bag DIR] [--keep DIR]
+        [--parts realtime,lockstep,offline,analysis,floor] [--bag DIR] [--keep DIR]
 
 Parts (docs/performance.md describes every figure and the JSON field names):
 
@@ -19,6 +19,9 @@ Parts (docs/performance.md describes every figure and the JSON field names):
 * ``analysis``: analyze's reader (bag_reader) on a synthetic bag of ``--bag-minutes`` at
   1 kHz, and rosbags deserializing every message it reads on the same bag (the baseline,
   for at most ``--rosbags-seconds`` s from the bag's start unless ``--rosbags-full``).
+* ``floor``: :mod:`pneumatic_eval.floor_benchmark`, rclpy's own round trip and handshake
+  rate in the loop's shape with no work in it; our latency and lockstep factor are also
+  given as multiples of these (``floor.ratio``).
 
 The bench itself only listens to /diagnostics (a few messages per second).
 """
@@ -28,6 +31,7 @@ import math
 import os
 import platform
 import signal
+import subprocess
 import sys
 import tempfile
 import threading
@@ -39,7 +43,7 @@ import numpy as np
 from pneumatic_plant.params import ConfigError, load_parameters
 
 SCHEMA = 'pneumatic_axis.bench/1'
-PARTS = ('realtime', 'lockstep', 'offline', 'analysis')
+PARTS = ('realtime', 'lockstep', 'offline', 'analysis', 'floor')
 CONTROLLERS = {'pid': 'pid_node', 'fl': 'fl_node', 'smc': 'smc_node'}
 NODE_ORDER = ('evaluator_node', 'controller', 'reference_node', 'plant_node')
 SAMPLE_TOPICS = ('state', 'chamber_1/pressure', 'chamber_2/pressure')
@@ -49,6 +53,7 @@ SETTLE_S = 1.0                    # s after the loop closed before the window op
 STARTUP_TIMEOUT_S = 60.0          # s for the nodes to come up and close the loop
 LOCKSTEP_TRIAL_S = 5.0            # s of simulated time: compare's default trial
 OFFLINE_SIM_S = 20.0              # s simulated by the offline loop
+FLOOR_S = 10.0                    # s of each floor phase
 
 #: The two realtime configurations: extra ``-p`` arguments per node role, and environment.
 #: "ours" is config/nodes.yaml (deadline loop, EventsExecutor; the plant publishes
@@ -677,6 +682,15 @@ def format_table(figures):
                      f'({f["rosbags_messages"]} in {f["rosbags_seconds"]:.1f} s'
                      f'{"" if f["rosbags_complete"] else ", from the start"}); '
                      f'{f["speedup"]:.0f}x')
+    if 'floor' in figures:
+        f, r = figures['floor'], figures['floor']['ratio']
+        rt = f['round_trip_us']
+        lines.append(f'floor (rclpy alone: 3 messages out, 1 back, no work): round trip p50 '
+                     f'{rt["p50"]:.0f} / p99 {rt["p99"]:.0f} / max {rt["max"]:.0f} us; '
+                     f'handshake {f["handshakes_per_s"]:.0f}/s = lockstep ceiling '
+                     f'{f["lockstep_ceiling"]:.2f}x; ours: latency p50 '
+                     f'{_fmt(r["latency_us.p50"], 2)}x, p99 {_fmt(r["latency_us.p99"], 2)}x, '
+                     f'lockstep {_fmt(r["lockstep.realtime_factor"], 2)}x of the floor\'s')
     lines.append('targets:')
     for t in figures['targets']:
         value = t['value']
@@ -732,6 +746,18 @@ def parse_args(argv):
     return args
 
 
+def floor_ratios(figures):
+    """Our realtime latency and lockstep factor as multiples of the floor's."""
+    floor = figures['floor']
+    ours = get_path(figures, 'realtime.ours') or {}
+    lockstep = figures.get('lockstep', {}).get('realtime_factor')
+    return {'latency_us.p50': ratio(get_path(ours, 'latency_us.p50'),
+                                    floor['round_trip_us']['p50']),
+            'latency_us.p99': ratio(get_path(ours, 'latency_us.p99'),
+                                    floor['round_trip_us']['p99']),
+            'lockstep.realtime_factor': ratio(lockstep, floor['lockstep_ceiling'])}
+
+
 def run_bench(args, work_dir):
     from .processes import ros_environment
     figures = {'schema': SCHEMA,
@@ -765,6 +791,14 @@ def run_bench(args, work_dir):
         print('bench: analysis reader ...', flush=True)
         figures['analysis'] = run_analysis(work_dir, args.bag_minutes, args.bag,
                                            None if args.rosbags_full else args.rosbags_seconds)
+    if 'floor' in args.parts:
+        from . import floor_benchmark
+        print('bench: floor (rclpy alone, the loop\'s shape) ...', flush=True)
+        try:
+            figures['floor'] = floor_benchmark.run(env, FLOOR_S)
+        except (RuntimeError, subprocess.SubprocessError) as exc:
+            raise BenchError(f'floor: {exc}') from None
+        figures['floor']['ratio'] = floor_ratios(figures)
     figures['machine']['load_average_end'] = load_average()
     figures['targets'] = check_targets(figures)
     return figures

@@ -61,6 +61,11 @@ STREAMS = {
                     lambda: interfaces.control_subscriber_qos(depth=10)),
 }
 REPORT_NAME = 'report.json'
+#: ns: a take records the messages received up to this long before it and holds the
+#: newer ones for the next take, so that the bag is in receive order across topics. (The
+#: middleware stamps a message some time before it can be taken: up to ~0.4 ms measured
+#: here under load.)
+RECEIVE_ORDER_WINDOW_NS = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -166,6 +171,7 @@ class EvaluatorNode(Node):
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_time = self.get_clock().ros_time_is_active
         self._sim_now_ns = None         # the last /clock taken (simulated time)
+        self._held = []                 # (receive time, role, bytes) for the next take
         self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
         self.get_logger().info(f'recording into {self.recorder.directory}'
                                + (f' for {self.settings.duration:g} s of sample time'
@@ -188,14 +194,20 @@ class EvaluatorNode(Node):
                 offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
         return self._channels[role]
 
-    def _take(self):
-        """Record every message waiting, in the order they were received."""
+    def _take(self, final=False):
+        """Record the messages waiting, in the order they were received: all of them if
+        ``final``, else those received RECEIVE_ORDER_WINDOW_NS before now or earlier."""
         if self._finished:
             return
-        waiting = []
+        waiting, self._held = self._held, []
         for role, sub in self._recorded.items():
             waiting.extend((received_ns, role, data) for data, received_ns in sub.take())
         waiting.sort(key=itemgetter(0))
+        if not final:
+            cutoff = time.time_ns() - RECEIVE_ORDER_WINDOW_NS
+            while waiting and waiting[-1][0] > cutoff:
+                self._held.append(waiting.pop())
+            self._held.reverse()
         for received_ns, role, data in waiting:
             self._on_message(role, data, received_ns)
 
@@ -209,9 +221,9 @@ class EvaluatorNode(Node):
             return received_ns
         if role == 'clock' and stamp is not None:
             self._sim_now_ns = stamp
-        if self._sim_now_ns is None:          # no /clock taken yet: the node's clock
-            return self.get_clock().now().nanoseconds
-        return self._sim_now_ns
+        # Before the first /clock, 0, as a ROS clock before its first /clock (not the node's
+        # clock: rclpy's time source may have had a /clock this subscription has not).
+        return 0 if self._sim_now_ns is None else self._sim_now_ns
 
     def _on_message(self, role, data, received_ns):
         """Record the bytes; keep a sample's bytes for the next decoding in a block."""
@@ -385,7 +397,7 @@ class EvaluatorNode(Node):
             return
         self._closed = True
         try:
-            self._take()                   # what arrived since the last take
+            self._take(final=True)         # what arrived since the last take
         except Exception:  # noqa: BLE001 - a take can fail once the context is shut down
             pass
         self._finished = True

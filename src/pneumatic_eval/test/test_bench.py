@@ -4,6 +4,7 @@ No timing is asserted here: the figures are what ``make bench`` prints."""
 import json
 import math
 
+import numpy as np
 import pytest
 
 from pneumatic_eval import bench
@@ -154,3 +155,22 @@ def test_json_field_names_are_the_documented_ones():
     assert 'NaN' not in text and 'Infinity' not in text
     assert set(json.loads(text)['targets'][0]) == {'name', 'figure', 'value', 'target', 'met'}
     assert set(bench.REALTIME_RATIO_FIELDS) >= {'latency_us.p99', 'cpu.total', 'messages_lost'}
+
+
+def test_floor_figures_and_our_figures_as_multiples_of_them():
+    from pneumatic_eval import floor_benchmark
+    floor = floor_benchmark.figures(np.array([200_000, 250_000, 300_000, 1_200_000]), 1, 2500.0)
+    assert floor['round_trip_us']['p50'] == pytest.approx(275.0)
+    assert floor['round_trip_us']['max'] == pytest.approx(1200.0)
+    assert floor['late_share'] == 0.25 and floor['unanswered'] == 1
+    assert floor['lockstep_ceiling'] == 2.5
+    figures = {'realtime': {'ours': {'latency_us': {'p50': 550.0, 'p99': 1000.0}}},
+               'lockstep': {'realtime_factor': 1.25}, 'floor': floor}
+    ratios = bench.floor_ratios(figures)
+    assert ratios['latency_us.p50'] == pytest.approx(2.0)
+    assert ratios['lockstep.realtime_factor'] == pytest.approx(0.5)
+    floor['ratio'] = ratios
+    table = bench.format_table({'floor': floor, 'targets': [], 'machine': {
+        'cpus': 2, 'load_average_start': [0, 0, 0], 'load_average_end': [0, 0, 0]}})
+    assert 'lockstep ceiling 2.50x' in table and 'p50 2.00x' in table
+    assert all(math.isnan(v) for v in bench.floor_ratios({'floor': floor}).values())

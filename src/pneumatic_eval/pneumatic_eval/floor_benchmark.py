@@ -1,0 +1,215 @@
+"""The floor under our loop: rclpy's own round trip in the loop's shape, with no work in it.
+
+Two processes, as plant and controller: ``ping`` sends a sample as three raw messages
+(the shape of ``state`` and both pressures) and ``pong`` answers with one once all three
+of a sample are in (the command). Both use what our nodes use (EventsExecutor, raw
+messages, frozen garbage collector, SCHED_FIFO 80 and 70 where permitted), and nothing
+else runs: no simulator, no control law, no recorder, no reference. Two phases:
+
+* ``realtime``: ping sends at 1 kHz from absolute deadlines (sleep, then the executor
+  until 0.1 ms before the next one, as plant_node), best effort; round trip from the
+  first publish of a sample to the answer: the floor under ``realtime.ours.latency_us``.
+* ``handshake``: reliable, ping sends the next sample as soon as the answer is in:
+  samples per second is the ceiling of a lockstep run that does no work (the floor under
+  ``lockstep.realtime_factor``, as that factor times 1000 samples per second).
+
+    python -m pneumatic_eval.floor_benchmark [--seconds 10] [--json FILE]
+
+``bench --parts floor`` runs it and reports our figures as multiples of these.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+PING_PRIORITY, PONG_PRIORITY = 80, 70      # as bench's plant and controller
+TOPICS = ('floor/a', 'floor/b', 'floor/c')
+ANSWER_TOPIC = 'floor/answer'
+PERIOD_NS = 1_000_000
+SPIN_MARGIN_NS = 100_000                   # plant_node's deadline_spin_margin
+WARMUP = 500                               # samples left out of the figures
+
+
+def _setup(priority):
+    """rclpy, a node, an EventsExecutor; SCHED_FIFO if permitted (else a note)."""
+    import rclpy
+    from rclpy.experimental.events_executor import EventsExecutor
+
+    from pneumatic_plant.node_support import freeze_garbage
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f'floor_benchmark: normal priority ({exc})', file=sys.stderr)
+    rclpy.init(args=[])
+    node = rclpy.create_node(f'floor_benchmark_{os.getpid()}')
+    executor = EventsExecutor()
+    executor.add_node(node)
+    return rclpy, node, executor, freeze_garbage
+
+
+def _qos(reliable):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT)
+
+
+def _payloads(count):
+    """Pre-encoded JointState bytes stamped 1..count ns (the sample number)."""
+    from pneumatic_plant import cdr
+    template = cdr.JointStateTemplate(['piston'], (1, 1, 1))
+    return [template.pack(k, 0.1, 0.0, 0.0) for k in range(count + 1)]
+
+
+def pong(seconds, reliable):
+    """Answer every complete sample until ``seconds`` have passed."""
+    from rclpy.executors import ExternalShutdownException
+    from sensor_msgs.msg import JointState
+
+    from pneumatic_plant import cdr
+    rclpy, node, executor, freeze_garbage = _setup(PONG_PRIORITY)
+    publisher = node.create_publisher(JointState, ANSWER_TOPIC, _qos(reliable))
+    answer = cdr.JointStateTemplate(['valve'], (0, 0, 1))
+    parts = {}
+
+    def on_part(bit, data):
+        stamp = cdr.header_stamp_ns(data)
+        got = parts.pop(stamp, 0) | bit
+        if got == 7:
+            publisher.publish(answer.pack(stamp, 0.0))
+        else:
+            parts[stamp] = got
+    for k, topic in enumerate(TOPICS):
+        node.create_subscription(JointState, topic, lambda data, b=1 << k: on_part(b, data),
+                                 _qos(reliable), raw=True)
+    freeze_garbage()
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):   # SIGTERM from run()
+        pass
+    rclpy.try_shutdown()
+
+
+def ping(seconds, reliable):
+    """Send samples (at 1 kHz, or each on the answer to the last with ``reliable``);
+    returns the round trips in ns (realtime) or the answered samples per second."""
+    from sensor_msgs.msg import JointState
+
+    from pneumatic_plant import cdr
+    rclpy, node, executor, freeze_garbage = _setup(PING_PRIORITY)
+    count = int(seconds * 1000) + WARMUP
+    payloads = _payloads(count)
+    publishers = [node.create_publisher(JointState, t, _qos(reliable)) for t in TOPICS]
+    sent, answered = np.zeros(count + 1, np.int64), np.zeros(count + 1, np.int64)
+
+    def on_answer(data):
+        stamp = cdr.header_stamp_ns(data)
+        if 0 < stamp <= count and not answered[stamp]:
+            answered[stamp] = time.monotonic_ns()
+    node.create_subscription(JointState, ANSWER_TOPIC, on_answer, _qos(reliable), raw=True)
+    wait_until = time.monotonic() + 30.0
+    while not all(p.get_subscription_count() for p in publishers) or \
+            not node.count_publishers(ANSWER_TOPIC):
+        if time.monotonic() > wait_until:
+            raise SystemExit('floor_benchmark: the pong process did not appear in 30 s')
+        executor.spin_once(timeout_sec=0.05)
+    for _ in range(20):                      # let the answer's subscription match too
+        executor.spin_once(timeout_sec=0.05)
+    freeze_garbage()
+    start = time.monotonic_ns()
+    for k in range(1, count + 1):
+        if reliable:
+            while not answered[k - 1] and k > 1:
+                executor.spin_once(timeout_sec=1.0)
+                if time.monotonic_ns() - start > (seconds + 30) * 1e9:
+                    raise SystemExit('floor_benchmark: the handshake stalled')
+            if k == WARMUP + 1:
+                start_steady = time.monotonic_ns()
+        else:
+            deadline = start + k * PERIOD_NS
+            while (remaining := deadline - time.monotonic_ns()) > SPIN_MARGIN_NS:
+                executor.spin_once(timeout_sec=(remaining - SPIN_MARGIN_NS) * 1e-9)
+            if remaining > 0:
+                time.sleep(remaining * 1e-9)
+        sent[k] = time.monotonic_ns()
+        for publisher in publishers:
+            publisher.publish(payloads[k])
+    end = time.monotonic_ns() + 200_000_000
+    while time.monotonic_ns() < end:
+        executor.spin_once(timeout_sec=0.05)
+    rclpy.try_shutdown()
+    if reliable:
+        last = int(np.max(np.nonzero(answered)[0]))
+        return (last - WARMUP) / ((answered[last] - start_steady) * 1e-9)
+    steady = slice(WARMUP + 1, count + 1)
+    ok = answered[steady] > 0
+    return (answered[steady] - sent[steady])[ok], int(np.sum(~ok))
+
+
+def figures(round_trips_ns, unanswered, handshakes_per_s):
+    us = round_trips_ns * 1e-3
+    return {'round_trip_us': {'p50': float(np.percentile(us, 50)),
+                              'p99': float(np.percentile(us, 99)),
+                              'max': float(np.max(us))},
+            'late_share': float(np.mean(us > PERIOD_NS * 1e-3)),
+            'unanswered': unanswered,
+            'handshakes_per_s': handshakes_per_s,
+            'lockstep_ceiling': handshakes_per_s / 1000.0}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='floor_benchmark', description=__doc__.split('\n\n')[0])
+    parser.add_argument('role', nargs='?', choices=('ping', 'pong'),
+                        help='(internal) run one side; without it both run, as processes')
+    parser.add_argument('--seconds', type=float, default=10.0, help='s of each phase')
+    parser.add_argument('--reliable', action='store_true', help='(internal) the handshake')
+    parser.add_argument('--json', type=__import__('pathlib').Path, help='write the figures')
+    args = parser.parse_args(argv)
+    if args.role == 'pong':
+        pong(args.seconds + 60.0, args.reliable)
+        return 0
+    if args.role == 'ping':
+        result = ping(args.seconds, args.reliable)
+        if args.reliable:
+            print(json.dumps({'handshakes_per_s': result}))
+        else:
+            print(json.dumps({'round_trips_ns': result[0].tolist(), 'unanswered': result[1]}))
+        return 0
+    from .processes import ros_environment
+    result = run(ros_environment(), args.seconds)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.json:
+        args.json.write_text(text + '\n')
+    return 0
+
+
+def run(env, seconds=10.0):
+    """Both phases, each as a ping and a pong process in ``env``; returns :func:`figures`."""
+    import subprocess
+    results = {}
+    for reliable in (False, True):
+        extra = ['--reliable'] if reliable else []
+        command = [sys.executable, '-m', 'pneumatic_eval.floor_benchmark']
+        pong_process = subprocess.Popen(command + ['pong', '--seconds', str(seconds)] + extra,
+                                        env=env, stdout=subprocess.DEVNULL)
+        try:
+            out = subprocess.run(command + ['ping', '--seconds', str(seconds)] + extra,
+                                 env=env, capture_output=True, text=True,
+                                 timeout=seconds + 120.0)
+        finally:
+            pong_process.terminate()
+            pong_process.wait(timeout=10)
+        if out.returncode != 0:
+            raise RuntimeError(f'floor_benchmark ping failed: {out.stderr.strip()[-500:]}')
+        results.update(json.loads(out.stdout.strip().splitlines()[-1]))
+    return figures(np.array(results['round_trips_ns']), results['unanswered'],
+                   results['handshakes_per_s'])
+
+
+if __name__ == '__main__':
+    sys.exit(main())
