@@ -349,8 +349,12 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     # The controller dies: the driver's command timeout zeroes the valve (enabled, so the
     # device watchdog does not trip) and says so once.
     warnings = r.driver.output().count('no valve command for')
+    # Trips so far, from a report made now (a stall of the driver's machine may have
+    # tripped the watchdog in the loop; the kill must add none).
+    asked = time.monotonic()
+    r.wait(lambda: topics.diagnostics_at > asked, what='a fresh report')
     keepalives = topics.counter('sent_keepalive')
-    trips = topics.counter('device_watchdog_trips')   # a stall of the machine may trip it
+    trips = topics.counter('device_watchdog_trips')
     smc.stop(signal.SIGKILL)
     t_kill = time.monotonic()
 

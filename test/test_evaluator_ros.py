@@ -224,11 +224,12 @@ def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
         sent.append(time.time_ns())
         pub.publish(msg)
     taken = []
-    assert ros.spin_until(lambda: taken.extend(polled.take()) or len(taken) >= 50, 30)
-    assert [cdr.header_stamp_ns(data) for data, _ in taken] == list(range(50))
-    received = np.array([t for _, t in taken])
+    assert ros.spin_until(lambda: polled.take(taken, 'tag') >= 0 and len(taken) >= 50, 30)
+    assert [cdr.header_stamp_ns(data) for _, _, data in taken] == list(range(50))
+    assert {tag for _, tag, _ in taken} == {'tag'}
+    received = np.array([t for t, _, _ in taken])
     assert np.all(received >= np.array(sent)) and np.all(np.diff(received) >= 0)
-    assert polled.take() == []
+    assert polled.take(taken) == 0 and len(taken) == 50
     polled.destroy()
 
 
@@ -316,6 +317,7 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
     ('compression:=gzip', 'compression'),
     ('metrics_period:=0.0', 'metrics_period'),
     ('metrics_cpu_share:=1.5', 'metrics_cpu_share'),
+    ('take_period:=5.0', 'take_period'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', override)

@@ -23,9 +23,11 @@ commands have caught up, or ``end_timeout`` s of wall time passed), or on SIGINT
 the node then writes ``report.json`` (the final metrics, computed from exactly what the bag
 holds) into the bag directory, closes the bag (summary, metadata.yaml) and exits 0.
 """
+import bisect
 import datetime
 import json
 import math
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -66,6 +68,8 @@ REPORT_NAME = 'report.json'
 #: middleware stamps a message some time before it can be taken: up to ~0.4 ms measured
 #: here under load.)
 RECEIVE_ORDER_WINDOW_NS = 5_000_000
+#: s: the longest take_period accepted (a tenth of what the histories hold at 1 kHz).
+MAX_TAKE_PERIOD = 1.0
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,10 @@ class EvaluatorSettings:
         if not self.duration >= 0.0:
             raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
         check_durations(self, ('take_period', 'metrics_period', 'end_timeout'))
+        if self.take_period > MAX_TAKE_PERIOD or self.take_period >= self.end_timeout:
+            raise ConfigError(f'parameter "take_period" = {self.take_period!r}: must be at most '
+                              f'{MAX_TAKE_PERIOD:g} s (the histories hold 10 s at 1 kHz) and '
+                              f'below end_timeout ({self.end_timeout!r} s)')
         if not 0.0 < self.metrics_cpu_share <= 1.0:
             raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
                               'must be in (0, 1]')
@@ -168,6 +176,9 @@ class EvaluatorNode(Node):
                                for role, (topic, msg_type, _) in STREAMS.items()}
         self._topics = {role: sub.topic_name for role, sub in self._recorded.items()}
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
+        # Ctrl-C ends the recording as SIGTERM does (rclpy shuts the context down): no
+        # KeyboardInterrupt in the middle of a take or a write.
+        signal.signal(signal.SIGINT, lambda *_: self.context.try_shutdown())
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_time = self.get_clock().ros_time_is_active
         self._sim_now_ns = None         # the last /clock taken (simulated time)
@@ -196,20 +207,27 @@ class EvaluatorNode(Node):
 
     def _take(self, final=False):
         """Record the messages waiting, in the order they were received: all of them if
-        ``final``, else those received RECEIVE_ORDER_WINDOW_NS before now or earlier."""
+        ``final``, else those received RECEIVE_ORDER_WINDOW_NS before now or earlier.
+
+        Taken messages stay in ``self._held`` until written (an exception or a signal in
+        between loses none of them)."""
         if self._finished:
             return
-        waiting, self._held = self._held, []
+        held = self._held
         for role, sub in self._recorded.items():
-            waiting.extend((received_ns, role, data) for data, received_ns in sub.take())
-        waiting.sort(key=itemgetter(0))
+            sub.take(held, role)
+        held.sort(key=itemgetter(0))
+        ready = len(held)
         if not final:
             cutoff = time.time_ns() - RECEIVE_ORDER_WINDOW_NS
-            while waiting and waiting[-1][0] > cutoff:
-                self._held.append(waiting.pop())
-            self._held.reverse()
-        for received_ns, role, data in waiting:
-            self._on_message(role, data, received_ns)
+            ready = bisect.bisect_right(held, cutoff, key=itemgetter(0))
+        written = 0
+        try:
+            for received_ns, role, data in held[:ready]:
+                self._on_message(role, data, received_ns)
+                written += 1
+        finally:
+            del held[:written]
 
     def _log_time_ns(self, role, stamp, received_ns):
         """Receive time on the ROS clock: the middleware's receive time, or under
@@ -217,10 +235,10 @@ class EvaluatorNode(Node):
 
         Whether simulated time is active is read every 50 ms (:meth:`_on_housekeeping`), not per
         message: rclpy's property costs a few microseconds, 4000 times a second."""
-        if not self._sim_time:
-            return received_ns
         if role == 'clock' and stamp is not None:
             self._sim_now_ns = stamp
+        if not self._sim_time:
+            return received_ns
         # Before the first /clock, 0, as a ROS clock before its first /clock (not the node's
         # clock: rclpy's time source may have had a /clock this subscription has not).
         return 0 if self._sim_now_ns is None else self._sim_now_ns
@@ -392,18 +410,22 @@ class EvaluatorNode(Node):
         }
 
     def shutdown(self):
-        """Write report.json and close the bag (called once spin has ended)."""
+        """Take what is still waiting, write report.json and close the bag (called once
+        spin has ended). A second Ctrl-C meanwhile is ignored: the bag closes whole."""
         if self._closed:
             return
         self._closed = True
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        level, summary = 'info', None
         try:
-            self._take(final=True)         # what arrived since the last take
-        except Exception:  # noqa: BLE001 - a take can fail once the context is shut down
-            pass
-        self._finished = True
-        for sub in self._recorded.values():
-            sub.destroy()
-        try:
+            try:
+                self._take(final=True)
+            except Exception as exc:  # noqa: BLE001 - anything: the bag must still close
+                self._say('error', f'the last take failed ({exc!r}): {len(self._held)} '
+                                   'messages received at the end are not in the bag')
+            self._finished = True
+            for sub in self._recorded.values():
+                sub.destroy()
             evaluation = self.evaluate()
             self._publish_metrics(evaluation.metrics)
             path = self.recorder.directory / REPORT_NAME
@@ -416,13 +438,16 @@ class EvaluatorNode(Node):
                        f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
         except OSError as exc:
             self.exit_code = 1
-            summary = f'cannot write {REPORT_NAME}: {exc.strerror}'
+            level, summary = 'error', f'cannot write {REPORT_NAME}: {exc.strerror}'
         finally:
             self.recorder.close()          # the bag is closed whatever happened above
+        self._say(level, summary)
+
+    def _say(self, level, text):
         if self.context.ok():
-            self.get_logger().info(summary)
+            getattr(self.get_logger(), level)(text)
         else:       # after Ctrl-C the ROS logger can no longer publish
-            print(f'[INFO] [{self.get_name()}]: {summary}', flush=True)
+            print(f'[{level.upper()}] [{self.get_name()}]: {text}', flush=True)
 
 
 def _finite(value):

@@ -9,9 +9,9 @@ else runs: no simulator, no control law, no recorder, no reference. Two phases:
 * ``realtime``: ping sends at 1 kHz from absolute deadlines (sleep, then the executor
   until 0.1 ms before the next one, as plant_node), best effort; round trip from the
   first publish of a sample to the answer: the floor under ``realtime.ours.latency_us``.
-* ``handshake``: reliable, ping sends the next sample as soon as the answer is in:
-  samples per second is the ceiling of a lockstep run that does no work (the floor under
-  ``lockstep.realtime_factor``, as that factor times 1000 samples per second).
+* ``handshake``: reliable, ping sends the next sample as soon as the answer is in, for the
+  same time: samples per second is the ceiling of a lockstep run that does no work (the
+  floor under ``lockstep.realtime_factor``, as that factor times 1000 samples per second).
 
     python -m pneumatic_eval.floor_benchmark [--seconds 10] [--json FILE]
 
@@ -31,6 +31,8 @@ ANSWER_TOPIC = 'floor/answer'
 PERIOD_NS = 1_000_000
 SPIN_MARGIN_NS = 100_000                   # plant_node's deadline_spin_margin
 WARMUP = 500                               # samples left out of the figures
+HANDSHAKE_MAX_RATE = 20_000                # samples per s allocated for the handshake
+STALL_S = 5.0                              # s without an answer: the other side is gone
 
 
 def _setup(priority):
@@ -101,7 +103,8 @@ def ping(seconds, reliable):
 
     from pneumatic_plant import cdr
     rclpy, node, executor, freeze_garbage = _setup(PING_PRIORITY)
-    count = int(seconds * 1000) + WARMUP
+    rate = HANDSHAKE_MAX_RATE if reliable else 1000
+    count = int(seconds * rate) + WARMUP
     payloads = _payloads(count)
     publishers = [node.create_publisher(JointState, t, _qos(reliable)) for t in TOPICS]
     sent, answered = np.zeros(count + 1, np.int64), np.zeros(count + 1, np.int64)
@@ -121,14 +124,19 @@ def ping(seconds, reliable):
         executor.spin_once(timeout_sec=0.05)
     freeze_garbage()
     start = time.monotonic_ns()
+    steady_start = None
     for k in range(1, count + 1):
         if reliable:
-            while not answered[k - 1] and k > 1:
-                executor.spin_once(timeout_sec=1.0)
-                if time.monotonic_ns() - start > (seconds + 30) * 1e9:
-                    raise SystemExit('floor_benchmark: the handshake stalled')
+            asked = time.monotonic_ns()
+            while k > 1 and not answered[k - 1]:
+                executor.spin_once(timeout_sec=0.5)
+                if time.monotonic_ns() - asked > STALL_S * 1e9:
+                    raise SystemExit(f'floor_benchmark: no answer to sample {k - 1} in '
+                                     f'{STALL_S:g} s')
             if k == WARMUP + 1:
-                start_steady = time.monotonic_ns()
+                steady_start = time.monotonic_ns()
+            elif steady_start is not None and time.monotonic_ns() - steady_start > seconds * 1e9:
+                break
         else:
             deadline = start + k * PERIOD_NS
             while (remaining := deadline - time.monotonic_ns()) > SPIN_MARGIN_NS:
@@ -144,9 +152,13 @@ def ping(seconds, reliable):
     rclpy.try_shutdown()
     if reliable:
         last = int(np.max(np.nonzero(answered)[0]))
-        return (last - WARMUP) / ((answered[last] - start_steady) * 1e-9)
+        if steady_start is None or last <= WARMUP:
+            raise SystemExit('floor_benchmark: too few answers for a figure')
+        return (last - WARMUP) / ((answered[last] - steady_start) * 1e-9)
     steady = slice(WARMUP + 1, count + 1)
     ok = answered[steady] > 0
+    if not ok.any():
+        raise SystemExit('floor_benchmark: no sample was answered')
     return (answered[steady] - sent[steady])[ok], int(np.sum(~ok))
 
 
@@ -169,6 +181,8 @@ def main(argv=None):
     parser.add_argument('--reliable', action='store_true', help='(internal) the handshake')
     parser.add_argument('--json', type=__import__('pathlib').Path, help='write the figures')
     args = parser.parse_args(argv)
+    if not args.seconds > 0:
+        parser.error('--seconds must be > 0')
     if args.role == 'pong':
         pong(args.seconds + 60.0, args.reliable)
         return 0
@@ -180,7 +194,11 @@ def main(argv=None):
             print(json.dumps({'round_trips_ns': result[0].tolist(), 'unanswered': result[1]}))
         return 0
     from .processes import ros_environment
-    result = run(ros_environment(), args.seconds)
+    try:
+        result = run(ros_environment(), args.seconds)
+    except RuntimeError as exc:
+        print(exc, file=sys.stderr)
+        return 1
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:
@@ -201,12 +219,22 @@ def run(env, seconds=10.0):
             out = subprocess.run(command + ['ping', '--seconds', str(seconds)] + extra,
                                  env=env, capture_output=True, text=True,
                                  timeout=seconds + 120.0)
+        except subprocess.TimeoutExpired:
+            raise RuntimeError('floor_benchmark: the ping process did not finish') from None
         finally:
             pong_process.terminate()
-            pong_process.wait(timeout=10)
+            try:
+                pong_process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pong_process.kill()
+                pong_process.wait()
         if out.returncode != 0:
             raise RuntimeError(f'floor_benchmark ping failed: {out.stderr.strip()[-500:]}')
-        results.update(json.loads(out.stdout.strip().splitlines()[-1]))
+        try:
+            results.update(json.loads(out.stdout.strip().splitlines()[-1]))
+        except (IndexError, ValueError):
+            raise RuntimeError('floor_benchmark: the ping process printed no figures: '
+                               f'{out.stdout.strip()[-300:]!r}') from None
     return figures(np.array(results['round_trips_ns']), results['unanswered'],
                    results['handshakes_per_s'])
 
