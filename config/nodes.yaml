@@ -130,6 +130,7 @@ smc_node:
     executor: events             # events (rclpy EventsExecutor) | single_threaded
     realtime_priority: 0         # > 0: SCHED_FIFO priority (needs permission; warns if refused)
     lock_memory: false           # true: mlockall (needs permission; warns if refused)
+    cpu_affinity: -1             # >= 0: every thread of the node on this CPU (warns if refused); -1: any
     controller:
       stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait;
                                    # a gap this long between sample stamps resets the law's memory

@@ -1,5 +1,7 @@
 """plant_node over real topics: lockstep equals the offline core, realtime counters."""
 import math
+import os
+from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -145,11 +147,24 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
     ('clock_mode:=sometimes', 'clock_mode'),
     ('rate_hz:=0.0', 'rate_hz'),
     ('model.mass:=-5.8', 'model.mass'),
+    ('cpu_affinity:=4096', 'cpu_affinity'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(launch, override, name):
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', override)
     assert plant.wait(timeout=30) == 2
     assert f'"{name}"' in plant.output()
+
+
+def test_cpu_affinity_pins_every_thread_of_the_node(ros, launch):
+    cpu = max(os.sched_getaffinity(0))
+    collector = SampleCollector(ros, answer=lambda k, stamp: 0.0)
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', f'cpu_affinity:={cpu}')
+    assert ros.spin_until(lambda: len(collector.states) > 20, timeout=30), plant.output()
+    tasks = Path(f'/proc/{plant.pid}/task')
+    allowed = {tid.name: os.sched_getaffinity(int(tid.name)) for tid in tasks.iterdir()}
+    assert len(allowed) > 3                      # the loop, the executor's and DDS threads
+    assert all(cpus == {cpu} for cpus in allowed.values()), allowed
+    assert f'pinned to CPU {cpu}' in plant.output()
 
 
 @pytest.mark.parametrize('mode, reliability', [('lockstep', ReliabilityPolicy.RELIABLE),

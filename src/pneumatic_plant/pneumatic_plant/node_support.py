@@ -106,21 +106,29 @@ def make_executor(name):
 
 
 def realtime_settings(values):
-    """(realtime_priority, lock_memory) from a node's parameter values, validated."""
+    """(realtime_priority, lock_memory, cpu_affinity) from a node's parameter values,
+    validated (a CPU must be one this process may run on)."""
     priority = require(values, 'realtime_priority', int)
     if priority < 0:
         raise ConfigError(f'parameter "realtime_priority" = {priority}: must be >= 0')
-    return priority, require(values, 'lock_memory', bool)
+    cpu = require(values, 'cpu_affinity', int)
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu != -1 and cpu not in allowed:
+        raise ConfigError(f'parameter "cpu_affinity" = {cpu}: must be -1 (any CPU) or one of '
+                          f'the CPUs this process may use: {allowed}')
+    return priority, require(values, 'lock_memory', bool), cpu
 
 
-def apply_realtime_settings(node, priority, lock_memory):
+def apply_realtime_settings(node, priority, lock_memory, cpu_affinity=-1):
     """Opt-in OS settings for a 1 kHz loop, each with a clear warning when refused.
 
     * always: timer slack 1 us (prctl PR_SET_TIMERSLACK), so sleeps wake on time;
     * ``priority`` > 0: SCHED_FIFO at that priority (needs CAP_SYS_NICE or rtprio limits)
       for every thread of the process, the middleware's receive threads included (a
       sample reaches the executor through them), and so for the threads they start later;
-    * ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE), no page faults in the loop.
+    * ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE), no page faults in the loop;
+    * ``cpu_affinity`` >= 0: every thread of the process on that CPU (threads started
+      later inherit it), as ros2_control's controller manager offers.
 
     Call it once the node exists (its DDS participant and threads are created with it).
     """
@@ -148,6 +156,18 @@ def apply_realtime_settings(node, priority, lock_memory):
         except (OSError, AttributeError) as exc:
             logger.warn(f'realtime_priority {int(priority)} refused by the OS ({exc}); '
                         'running at normal priority')
+    if cpu_affinity >= 0:
+        try:
+            threads = 0
+            for tid in os.listdir('/proc/self/task'):
+                try:
+                    os.sched_setaffinity(int(tid), {cpu_affinity})
+                    threads += 1
+                except ProcessLookupError:
+                    pass          # a thread that ended meanwhile
+            logger.info(f'pinned to CPU {cpu_affinity} ({threads} threads)')
+        except OSError as exc:
+            logger.warn(f'cpu_affinity {cpu_affinity} refused by the OS ({exc}); not pinned')
     if lock_memory:
         if libc is not None and libc.mlockall(3) == 0:  # MCL_CURRENT | MCL_FUTURE
             logger.info('memory locked (mlockall)')

@@ -94,10 +94,11 @@ class PlantSettings:
     deadline_busy_wait: float
     realtime_priority: int
     lock_memory: bool
+    cpu_affinity: int
 
     @classmethod
     def from_parameters(cls, values):
-        priority, lock_memory = realtime_settings(values)
+        priority, lock_memory, cpu_affinity = realtime_settings(values)
         settings = cls(
             axis=AxisParameters.from_parameters(values),
             rate_hz=require(values, 'rate_hz'),
@@ -111,7 +112,7 @@ class PlantSettings:
             realtime_loop=require(values, 'realtime_loop', str),
             deadline_spin_margin=require(values, 'deadline_spin_margin'),
             deadline_busy_wait=require(values, 'deadline_busy_wait'),
-            realtime_priority=priority, lock_memory=lock_memory)
+            realtime_priority=priority, lock_memory=lock_memory, cpu_affinity=cpu_affinity)
         settings.validate()
         return settings
 
@@ -208,7 +209,8 @@ class PlantNode(Node):
             self._start_timer = self.create_timer(0.02, self._lockstep_try_start,
                                                   clock=self._wall_clock())
         else:
-            apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory)
+            apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory,
+                                    settings.cpu_affinity)
             self._t0_ns = self.get_clock().now().nanoseconds
             self._t0_mono = time.monotonic_ns()
             self._publish_sample(0, self._t0_ns)
