@@ -14,6 +14,9 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * No sample for ``controller.stale_timeout`` s (wall clock): 0 V is published once (stamped
   with the last answered sample) and the node waits. A gap of more than stale_timeout
   between consecutive sample stamps resets the law's memory (the loop was open).
+* A reference message goes into the buffer after the next answer, off the sample's path
+  (decoding and inserting its 101 points takes ~0.2 ms), unless a waiting sample needs it
+  or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS`` of the last answered sample.
 * NaN/inf in a sample gives 0 V (counted); a sample message that does not decode has no
   stamp to answer and is dropped (counted); a malformed or non-finite reference message is
   rejected (counted).
@@ -47,6 +50,10 @@ from .trajectory import ReferenceBuffer
 from .velocity import VelocityEstimator, check_velocity_settings
 
 DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
+#: ns: a reference goes into the buffer at once when the buffer ends closer than this to
+#: the last answered sample (else after the next answer; reference_node sends 0.1 s of
+#: points every 0.05 s, so the buffer normally reaches 0.05 s ahead).
+REFERENCE_DEFER_MARGIN_NS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,7 @@ class ControllerNode(Node):
         self._last_sample_wall = None
         self._stale_reported = False
         self._waiting_logged = None
+        self._pending_references = []    # bytes not yet in self.reference (_on_reference)
 
         control_qos = interfaces.control_subscriber_qos(reliable=False)
         self.command_pub = self.create_publisher(
@@ -202,7 +210,27 @@ class ControllerNode(Node):
             self._process(now)
 
     def _on_reference(self, data):
+        """Keep the bytes for :meth:`_process` to insert after the next answer.
+
+        A reference that arrived just before a sample's parts used to delay that sample by
+        its ~0.2 ms: the worst 1 % of loop latencies clustered at one phase of the 50 ms
+        reference period (docs/performance.md). At once only when it is needed now.
+        """
         self.counters['references_received'] += 1
+        self._pending_references.append(data)
+        span = self.reference.span()
+        newest = self.sync.newest_waiting()
+        if span is None or (newest is not None and not self.reference.covers(newest)) or \
+                self._last_stamp is None or \
+                span[1] - self._last_stamp < REFERENCE_DEFER_MARGIN_NS:
+            self._process(self._now())
+
+    def _insert_references(self):
+        pending, self._pending_references = self._pending_references, []
+        for data in pending:
+            self._insert_reference(data)
+
+    def _insert_reference(self, data):
         try:
             msg = cdr.decode_joint_trajectory(data)
             if interfaces.JOINT_NAME not in msg.joint_names:
@@ -213,18 +241,21 @@ class ControllerNode(Node):
             self.counters['references_rejected'] += 1
             if self._log_rejected.ready():
                 self.get_logger().warn(f'reference message rejected: {exc}')
-            return
-        self._process(self._now())
 
     # -- the control step ------------------------------------------------------------
     def _process(self, now):
-        """Answer what is ready. Called when a part completes a sample and when a
-        reference arrives (nothing else can make a sample ready); expiry of incomplete
-        samples runs here and in the watchdog."""
+        """Answer what is ready, then insert the waiting references and answer what they
+        make ready. Called when a part completes a sample, when a reference is needed at
+        once, and by the watchdog while references wait (nothing else can make a sample
+        ready); expiry of incomplete samples runs here and in the watchdog."""
         sync = self.sync
         sync.expire(now)
         for stamp, parts in sync.take_ready(self.reference.covers):
             self._answer(stamp, parts)
+        if self._pending_references:      # after the answers: off the samples' path
+            self._insert_references()
+            for stamp, parts in sync.take_ready(self.reference.covers):
+                self._answer(stamp, parts)
         newest = sync.newest_waiting()
         if newest is not None and self._waiting_logged != newest and \
                 not self.reference.covers(newest):
@@ -279,6 +310,8 @@ class ControllerNode(Node):
     # -- watchdog and diagnostics ----------------------------------------------------
     def _on_watchdog(self):
         now = self._now()
+        if self._pending_references:      # no sample came to take them in
+            self._process(now)
         self.sync.expire(now)
         if self._last_sample_wall is None or self._stale_reported:
             return
