@@ -341,6 +341,40 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     assert 'reference message rejected' in controller.output()
 
 
+def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, launch):
+    """Stamps jumping back (a lockstep plant restarted), seen first on a pressure: the law's
+    memory and the old run's reference points are dropped, so the new run's first sample is
+    answered as a fresh law answers it."""
+    plant = ScriptedPlant(ros)
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args')
+    assert ros.spin_until(plant.matched, timeout=60), controller.output()
+    profile = Sine(0.15, 1.0, 0.25)
+    sample = (0.24, 0.0, 3.5e5, 3.5e5)
+    # The first run: samples at 0..149 ms (the PID integrates), re-sent until answered.
+    for _ in range(20):
+        plant.publish_reference(profile, 300)
+        for part in ('state', 'p1', 'p2'):
+            plant.publish(0, part, sample)
+        if ros.spin_until(lambda: plant.commands, timeout=0.5):
+            break
+    assert plant.commands, controller.output()
+    for k in range(1, 150):
+        for part in ('state', 'p1', 'p2'):
+            plant.publish(k * MS, part, sample)
+        assert ros.spin_until(lambda: plant.commands[-1][0] == k * MS, timeout=10), k
+    # The restart: stamp 0 again, its pressures before its state.
+    fresh = pid.from_parameters(load_parameters('pid_node'))
+    expected = fresh.update(sample, profile.evaluate(0.0), 0.0)[0]
+    answered = len(plant.commands)
+    plant.publish_reference(profile, 100)
+    for part in ('p1', 'p2', 'state'):
+        plant.publish(0, part, sample)
+    assert ros.spin_until(lambda: len(plant.commands) > answered, timeout=10), \
+        controller.output()
+    assert plant.commands[answered] == (0, expected)
+    assert 'the plant restarted' in controller.output()
+
+
 def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
     node = ros.node
     clock_pub = node.create_publisher(Clock, interfaces.CLOCK_TOPIC,

@@ -25,9 +25,10 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
   stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
   about once a second.
-* ``realtime_priority`` / ``lock_memory`` (config/nodes.yaml ``/**``) apply as in the
-  plant: opt-in SCHED_FIFO and mlockall, with a warning when the OS refuses.
-* Every parameter can change at runtime (``ros2 param set``); the whole set is validated,
+* ``realtime_priority`` / ``lock_memory`` / ``cpu_affinity`` (config/nodes.yaml ``/**``)
+  apply as in the plant: opt-in SCHED_FIFO, mlockall and pinning to one CPU, with a
+  warning when the OS refuses; read-only once the node runs.
+* Every other parameter can change at runtime (``ros2 param set``); the whole set is validated,
   a rejected change says why and keeps the old values; the law keeps its memory (the PID
   integral) across a change.
 """
@@ -42,7 +43,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
-    LogThrottle, ParameterBinding, apply_realtime_settings, realtime_settings)
+    REALTIME_PARAMETERS, LogThrottle, ParameterBinding, apply_realtime_settings,
+    realtime_settings)
 from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
 
 from .sample_sync import SampleSync
@@ -105,7 +107,8 @@ class ControllerNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(
             self, lambda values: ControllerSettings.from_parameters(values, self.build_law),
-            on_change=self._on_settings, extra=load_parameters(self.node_name))
+            on_change=self._on_settings, extra=load_parameters(self.node_name),
+            read_only=REALTIME_PARAMETERS)
         self.settings = settings = self._binding.value
         values = self._binding.values
         apply_realtime_settings(self, *realtime_settings(values))
@@ -193,10 +196,19 @@ class ControllerNode(Node):
             self._publish_command(stamp, cached)
             return
         if event == 'restart':
-            self._reset_memory('the sample stamps jumped back: the plant restarted')
-            self._last_stamp = None
+            self._on_restart()
         if self.sync.is_complete(stamp):
             self._process(now)
+
+    def _on_restart(self):
+        """The sample stamps jumped back (the plant restarted): forget the law's memory
+        and the old run's reference points (those from the new run's start on, which
+        would otherwise count as covering the new run's samples)."""
+        self._reset_memory('the sample stamps jumped back: the plant restarted')
+        self._insert_references()
+        if self._last_stamp is not None:
+            self.reference.drop_from(self._last_stamp - self.sync.restart_gap_ns)
+        self._last_stamp = None
 
     def _on_pressure(self, data, part):
         try:
@@ -205,7 +217,9 @@ class ControllerNode(Node):
             self.counters['malformed_messages'] += 1
             return
         now = self._now()
-        self.sync.offer(msg.stamp_ns, part, msg.fluid_pressure, now)
+        event, _ = self.sync.offer(msg.stamp_ns, part, msg.fluid_pressure, now)
+        if event == 'restart':
+            self._on_restart()
         if self.sync.is_complete(msg.stamp_ns):
             self._process(now)
 
@@ -219,16 +233,15 @@ class ControllerNode(Node):
         self.counters['references_received'] += 1
         self._pending_references.append(data)
         span = self.reference.span()
-        newest = self.sync.newest_waiting()
-        if span is None or (newest is not None and not self.reference.covers(newest)) or \
-                self._last_stamp is None or \
+        # A complete sample still waiting waits for the reference.
+        if span is None or self.sync.has_complete() or self._last_stamp is None or \
                 span[1] - self._last_stamp < REFERENCE_DEFER_MARGIN_NS:
             self._process(self._now())
 
     def _insert_references(self):
-        pending, self._pending_references = self._pending_references, []
-        for data in pending:
-            self._insert_reference(data)
+        pending = self._pending_references
+        while pending:                    # in arrival order; each leaves the list first
+            self._insert_reference(pending.pop(0))
 
     def _insert_reference(self, data):
         try:
@@ -272,7 +285,7 @@ class ControllerNode(Node):
     def _answer(self, stamp, parts):
         settings = self.settings
         dt = 0.0 if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
-        if dt > settings.stale_timeout:
+        if dt > settings.stale_timeout or dt < 0.0:
             self._reset_memory(f'{dt:.3f} s since the previous sample')
             dt = 0.0
         self._last_stamp = stamp

@@ -32,7 +32,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import cdr, diagnostics, interfaces
 from pneumatic_plant.node_support import (
-    ParameterBinding, apply_realtime_settings, realtime_settings, run)
+    REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings, realtime_settings, run)
 from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
 
 from . import profiles
@@ -87,7 +87,8 @@ class ReferenceNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(self, ReferenceSettings.from_parameters,
                                          on_change=self._on_settings,
-                                         extra=load_parameters(self.node_name))
+                                         extra=load_parameters(self.node_name),
+                                         read_only=REALTIME_PARAMETERS)
         self.settings = self._binding.value
         values = self._binding.values
         # The controllers wait for the reference: it must not starve beside them.

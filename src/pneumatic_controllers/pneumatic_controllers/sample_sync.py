@@ -155,6 +155,10 @@ class SampleSync:
         """True when every part of the waiting sample ``stamp_ns`` is in."""
         return stamp_ns in self._complete
 
+    def has_complete(self):
+        """True when a sample with every part in is waiting (for the reference)."""
+        return bool(self._complete)
+
     def waiting(self):
         """Stamps waiting, oldest first."""
         return list(self._stamps)

@@ -90,6 +90,15 @@ class ReferenceBuffer:
                 del stored[:keep_from]
             self._arrays = None
 
+    def drop_from(self, ns):
+        """Drop the points at stamps >= ``ns`` (a restarted plant's stamps start again)."""
+        cut = bisect.bisect_left(self._stamps, ns)
+        if cut < len(self._stamps):
+            del self._stamps[cut:]
+            for stored in self._values:
+                del stored[cut:]
+            self._arrays = None
+
     def sample(self, ns):
         """(y, dy, ddy, dddy) at integer stamp ``ns``, or None outside the covered span."""
         stamps = self._stamps

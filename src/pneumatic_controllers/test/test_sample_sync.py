@@ -31,10 +31,14 @@ def test_parts_of_interleaved_samples_are_never_mixed():
 
 def test_a_sample_waits_for_the_reference():
     sync = SampleSync(0.002, 0.05)
+    sync.offer(5 * MS, 'state', (0.1, 0.0), 0.0)
+    assert not sync.has_complete()                  # incomplete: waits for its parts
     offer_all(sync, 5 * MS, 0.1)
+    assert sync.has_complete()                      # complete: waits for the reference
     assert sync.take_ready(lambda stamp: stamp < 5 * MS) == []
     assert sync.waiting() == [5 * MS]
     assert [s for s, _ in sync.take_ready(everything)] == [5 * MS]
+    assert not sync.has_complete()
 
 
 def test_a_repeated_sample_returns_the_cached_command_once_per_state_part():

@@ -121,6 +121,22 @@ def test_prune_keeps_what_later_samples_need():
     assert buffer.sample(39 * MS) is None
 
 
+def test_drop_from_removes_a_previous_runs_points_only():
+    buffer = ReferenceBuffer()
+    old_stamps, old_columns = sine_points(5000, 150)     # the old run near t = 5 s,
+    buffer.insert(old_stamps, *old_columns)
+    buffer.prune(5100 * MS)                              # pruned as the controller does
+    new_stamps, new_columns = sine_points(0, 100)        # the restarted run from t = 0
+    buffer.insert(new_stamps, *new_columns)
+    assert buffer.covers(3000 * MS)                      # the gap looks covered...
+    buffer.drop_from(5100 * MS - 50 * MS)                # last answered - restart gap
+    assert buffer.span() == (0, 99 * MS)                 # ...until the old points go
+    assert not buffer.covers(3000 * MS)
+    assert buffer.sample(50 * MS) == tuple(c[50] for c in new_columns)
+    buffer.drop_from(200 * MS)                           # nothing at or after: unchanged
+    assert buffer.span() == (0, 99 * MS)
+
+
 @pytest.mark.parametrize('bad, message', [
     (([0, 0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), 'increasing'),
     (([0, 1], [0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), 'length'),

@@ -19,7 +19,7 @@ from std_srvs.srv import Trigger
 
 from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
-from .node_support import (ParameterBinding, apply_realtime_settings,
+from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
                            prefer_asynchronous_publication, realtime_settings, run)
 from .sample_publisher import SamplePublisher
 from .transport import UdpTransport
@@ -43,7 +43,7 @@ class DriverNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(self, DriverSettings.from_parameters,
                                          on_change=self._on_settings,
-                                         read_only=NETWORK_PARAMETERS)
+                                         read_only=NETWORK_PARAMETERS + REALTIME_PARAMETERS)
         settings = self._binding.value
         self.transport = UdpTransport((settings.local_address, settings.local_port),
                                       (settings.device_address, settings.device_port))

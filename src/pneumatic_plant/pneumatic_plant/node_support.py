@@ -105,6 +105,10 @@ def make_executor(name):
     raise ConfigError(f'parameter "executor" = {name!r}: must be one of ' + ', '.join(EXECUTORS))
 
 
+#: Applied once at start (:func:`apply_realtime_settings`): read-only while a node runs.
+REALTIME_PARAMETERS = ('realtime_priority', 'lock_memory', 'cpu_affinity')
+
+
 def realtime_settings(values):
     """(realtime_priority, lock_memory, cpu_affinity) from a node's parameter values,
     validated (a CPU must be one this process may run on)."""

@@ -32,7 +32,7 @@ from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import (ParameterBinding, apply_realtime_settings,
+from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
                            prefer_asynchronous_publication, realtime_settings, run, spin)
 from .params import ConfigError, check_durations, load_parameters, require
 from .sample_publisher import SamplePublisher
@@ -154,7 +154,7 @@ class PlantNode(Node):
                                          on_change=self._on_settings, read_only=(
                                              'rate_hz', 'clock_mode', 'realtime_loop',
                                              'executor', 'deadline_spin_margin',
-                                             'deadline_busy_wait'))
+                                             'deadline_busy_wait', *REALTIME_PARAMETERS))
         settings = self._binding.value
         self.settings = settings
         self.lockstep = settings.clock_mode == 'lockstep'
