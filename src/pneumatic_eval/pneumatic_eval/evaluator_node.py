@@ -173,7 +173,7 @@ class EvaluatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         qos = interfaces.recorder_subscriber_qos()
         self._recorded = {role: PolledSubscription(self, msg_type, topic, qos)
-                               for role, (topic, msg_type, _) in STREAMS.items()}
+                          for role, (topic, msg_type, _) in STREAMS.items()}
         self._topics = {role: sub.topic_name for role, sub in self._recorded.items()}
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         # Ctrl-C ends the recording as SIGTERM does (rclpy shuts the context down): no
