@@ -13,6 +13,7 @@ import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
+from rclpy.duration import Duration as RclDuration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
@@ -373,6 +374,34 @@ def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, laun
         controller.output()
     assert plant.commands[answered] == (0, expected)
     assert 'the plant restarted' in controller.output()
+
+
+def test_the_reference_buffer_stays_bounded_without_samples(ros, launch):
+    """A controller left running with a reference but no plant keeps at most ~1 s of it."""
+    plant = ScriptedPlant(ros)
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args')
+    assert ros.spin_until(plant.matched, timeout=60), controller.output()
+    counters = {}
+    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+        counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
+        if s.name == 'pid_node: control'], 10)
+    for k in range(30):                        # 3 s of reference, 1 ms points, in 0.1 s pieces
+        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+        interfaces.set_stamp(msg.header.stamp, k * 100 * MS)
+        msg.points = [JointTrajectoryPoint(positions=[0.25], velocities=[0.0],
+                                           accelerations=[0.0], effort=[0.0],
+                                           time_from_start=Duration(nanosec=j * MS))
+                      for j in range(100)]
+        plant.reference_pub.publish(msg)
+        # One at a time: the subscription keeps the last 10 (reliable), so a burst of 30
+        # could overwrite some before the node takes them.
+        assert plant.reference_pub.wait_for_all_acked(RclDuration(seconds=10))
+    assert ros.spin_until(lambda: counters.get('references_received') == '30'
+                          and counters.get('reference_points') is not None, timeout=20), \
+        str(counters)
+    assert ros.spin_until(lambda: int(counters['reference_points']) <= 1001, timeout=10), \
+        str(counters)
+    assert int(counters['reference_points']) >= 1000      # the newest second is kept
 
 
 def test_reference_node_follows_clock_from_the_first_tick(ros, launch):

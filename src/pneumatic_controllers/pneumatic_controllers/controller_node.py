@@ -56,6 +56,9 @@ DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
 #: the last answered sample (else after the next answer; reference_node sends 0.1 s of
 #: points every 0.05 s, so the buffer normally reaches 0.05 s ahead).
 REFERENCE_DEFER_MARGIN_NS = 10_000_000
+#: ns: reference points further than this behind the newest one are dropped, so the buffer
+#: stays bounded while no samples come (reference_node sends ~1000 new points a second).
+REFERENCE_KEEP_NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -242,6 +245,9 @@ class ControllerNode(Node):
         pending = self._pending_references
         while pending:                    # in arrival order; each leaves the list first
             self._insert_reference(pending.pop(0))
+        span = self.reference.span()
+        if span is not None:
+            self.reference.prune(span[1] - REFERENCE_KEEP_NS)
 
     def _insert_reference(self, data):
         try:
@@ -343,6 +349,7 @@ class ControllerNode(Node):
                       late_parts=sync.late, sync_timeouts=sync.sync_timeouts,
                       superseded=sync.superseded, waiting_overflow=sync.overflow,
                       restarts=sync.restarts, waiting=len(self.sync.waiting()),
+                      reference_points=len(self.reference),
                       last_sample_time_s=(self._last_stamp or 0) * 1e-9,
                       law=type(self.law).__name__)
         bad = (self.counters['invalid_samples'] or self.counters['references_rejected']
