@@ -13,7 +13,6 @@ import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
-from rclpy.duration import Duration as RclDuration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
@@ -385,18 +384,15 @@ def test_the_reference_buffer_stays_bounded_without_samples(ros, launch):
     ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
         counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'pid_node: control'], 10)
-    for k in range(30):                        # 3 s of reference, 1 ms points, in 0.1 s pieces
-        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
-        interfaces.set_stamp(msg.header.stamp, k * 100 * MS)
-        msg.points = [JointTrajectoryPoint(positions=[0.25], velocities=[0.0],
-                                           accelerations=[0.0], effort=[0.0],
-                                           time_from_start=Duration(nanosec=j * MS))
-                      for j in range(100)]
-        plant.reference_pub.publish(msg)
-        # One at a time: the subscription keeps the last 10 (reliable), so a burst of 30
-        # could overwrite some before the node takes them.
-        assert plant.reference_pub.wait_for_all_acked(RclDuration(seconds=10))
-    assert ros.spin_until(lambda: counters.get('references_received') == '30'
+    # 3 s of reference, 1 ms points, in one message (a burst of messages could overwrite
+    # each other in the subscription's history of 10 before the node takes them).
+    msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    msg.points = [JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
+                                       effort=[0.0], time_from_start=Duration(
+                                           sec=j // 1000, nanosec=(j % 1000) * MS))
+                  for j in range(3000)]
+    plant.reference_pub.publish(msg)
+    assert ros.spin_until(lambda: counters.get('references_received') == '1'
                           and counters.get('reference_points') is not None, timeout=20), \
         str(counters)
     assert ros.spin_until(lambda: int(counters['reference_points']) <= 1001, timeout=10), \
