@@ -22,6 +22,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -179,7 +180,7 @@ def main(argv=None):
                         help='(internal) run one side; without it both run, as processes')
     parser.add_argument('--seconds', type=float, default=10.0, help='s of each phase')
     parser.add_argument('--reliable', action='store_true', help='(internal) the handshake')
-    parser.add_argument('--json', type=__import__('pathlib').Path, help='write the figures')
+    parser.add_argument('--json', type=Path, help='write the figures')
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         parser.error('--seconds must be > 0')

@@ -195,14 +195,23 @@ def _text_at(data, start, length, end):
         if length else ''
 
 
-def decode_joint_state(data):
-    """sensor_msgs/JointState from CDR bytes."""
+def _header(data):
+    """(stamp ns, frame_id, the byte after frame_id, message length) of a message that
+    starts with a std_msgs/Header."""
     _check_encapsulation(data)
     end = len(data)
     try:
         sec, nanosec, length = _HEAD.unpack_from(data, ENCAPSULATION_SIZE)
-        frame_id = _text_at(data, 16, length, end)
-        pos = (16 + length + 3) & ~3
+    except struct.error:
+        raise CdrError(f'message ends at byte {end}, before its header') from None
+    return sec * 1_000_000_000 + nanosec, _text_at(data, 16, length, end), 16 + length, end
+
+
+def decode_joint_state(data):
+    """sensor_msgs/JointState from CDR bytes."""
+    stamp, frame_id, pos, end = _header(data)
+    try:
+        pos = (pos + 3) & ~3
         (count,) = _U32.unpack_from(data, pos)
         pos += 4
         if count > (end - pos) // 4:
@@ -228,22 +237,18 @@ def decode_joint_state(data):
             pos += 8 * count
     except struct.error:
         raise CdrError(f'message ends at byte {end}, before its last field') from None
-    return JointState(sec * 1_000_000_000 + nanosec, frame_id, names, *arrays)
+    return JointState(stamp, frame_id, names, *arrays)
 
 
 def decode_fluid_pressure(data):
     """sensor_msgs/FluidPressure from CDR bytes."""
-    _check_encapsulation(data)
-    end = len(data)
+    stamp, frame_id, pos, end = _header(data)
+    pos += (ENCAPSULATION_SIZE - pos) % 8
     try:
-        sec, nanosec, length = _HEAD.unpack_from(data, ENCAPSULATION_SIZE)
-        frame_id = _text_at(data, 16, length, end)
-        pos = 16 + length
-        pos += (ENCAPSULATION_SIZE - pos) % 8
         pressure, variance = _F64_PAIR.unpack_from(data, pos)
     except struct.error:
         raise CdrError(f'message ends at byte {end}, before its last field') from None
-    return FluidPressure(sec * 1_000_000_000 + nanosec, frame_id, pressure, variance)
+    return FluidPressure(stamp, frame_id, pressure, variance)
 
 
 def decode_clock(data):
