@@ -56,11 +56,21 @@ else
   echo "setup: .venv is up to date ($mode ROS 2 Jazzy)"
 fi
 
-# Build when a package or config/ changed since the last build.
-stamp="$root/install/.pneumatic_axis_built"
-if [ ! -f "$stamp" ] || [ -n "$(find src config colcon.meta -newer "$stamp" -print -quit 2>/dev/null)" ]; then
-  echo "setup: colcon build"
-  mkdir -p "$root/log"
+# Build when a build input changed since the last successful build. What counts is decided
+# in tools/build_inputs_changed.py: with --symlink-install an edit of an existing module or
+# config file is live without a build; a new or removed file, a change to package.xml,
+# setup.py, setup.cfg, resource/ or colcon.meta, or a new .venv needs one. Never the
+# __pycache__ and other files that running the code writes beside the sources, nor
+# modification times.
+stamp="$root/install/.pneumatic_axis_inputs.json"
+mkdir -p "$root/log"
+pending="$root/log/.pneumatic_axis_inputs.$$.json"
+status=$("$venv/bin/python" "$root/tools/build_inputs_changed.py" --root "$root" --stamp "$stamp" \
+  --pending "$pending" --also "$venv/.pneumatic_axis_requirements" 2>&1) \
+  || status="changed: the check failed: $status"
+if [ "$status" != unchanged ]; then
+  echo "setup: colcon build (${status#changed: })"
+  trap 'rm -f "$pending"' EXIT
   (
     set +u
     # shellcheck disable=SC1091
@@ -71,7 +81,8 @@ if [ ! -f "$stamp" ] || [ -n "$(find src config colcon.meta -newer "$stamp" -pri
       || { cat "$root/log/colcon-build.txt"; echo "setup: colcon build failed" >&2; exit 1; }
     tail -n 2 "$root/log/colcon-build.txt"
   )
-  touch "$stamp"
+  if [ -f "$pending" ]; then mv -f "$pending" "$stamp"; fi
+  rm -f "$root/install/.pneumatic_axis_built"     # the former modification-time stamp
 else
   echo "setup: install/ is up to date"
 fi

@@ -3,6 +3,8 @@
 The module lives in pneumatic_plant (the controllers decode their subscriptions raw with
 it); its tests stay here beside the bag tests that share their message builders."""
 import math
+import struct
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -253,3 +255,116 @@ def test_one_rule_finds_a_joint_value():
     assert cdr.command_voltage(serialize_message(joint_state(
         7, names=(), position=(), velocity=(), effort=(4.0,))), 'valve') == (7, 4.0)
     assert unnamed.value('effort', 'valve') == 4.0
+
+
+# -- crafted messages: refused, and never allocating out of proportion to their size ------
+
+def _cdr_string(e, text):
+    """Appends a CDR string; ``text=None`` writes a length of 0 (no NUL), as a forger can."""
+    raw = b'' if text is None else text.encode() + b'\x00'
+    e += bytes((-(len(e) - 4)) % 4) + struct.pack('<I', len(raw)) + raw
+
+
+def crafted(kind, names=(), points=0, counts=None):
+    """CDR bytes of ``kind`` with joint ``names`` (None: a length-0 string) and, for a
+    trajectory, ``points`` points that hold no values; ``counts`` replaces the name count
+    (JointState: and the three array counts) by a forged one."""
+    e = bytearray(cdr.CDR_LE_HEADER + b'\x00\x00') + struct.pack('<iI', 0, 0)
+    _cdr_string(e, None)                                           # frame_id
+    e += bytes((-(len(e) - 4)) % 4)
+    e += struct.pack('<I', len(names) if counts is None else counts)
+    for name in names:
+        _cdr_string(e, name)
+    e += bytes((-(len(e) - 4)) % 4)
+    if kind == 'JointState':
+        e += struct.pack('<III', *([0] * 3 if counts is None else [counts] * 3))
+    else:
+        e += struct.pack('<I', points) + bytes(24 * min(points, 1000))
+    return bytes(e)
+
+
+def _peak_bytes(call):
+    """(peak bytes Python allocated during ``call()``, the CdrError it raised); a first
+    call untraced leaves out what numpy allocates once per process."""
+    with pytest.raises(cdr.CdrError):
+        call()
+    tracemalloc.start()
+    try:
+        with pytest.raises(cdr.CdrError) as raised:
+            call()
+        return tracemalloc.get_traced_memory()[1], raised.value
+    finally:
+        tracemalloc.stop()
+
+
+EMPTY = [None] * 6000
+DISTINCT = [f'j{k}' for k in range(6000)]
+CRAFTED = {
+    # The reference of issue 10: 48 KB, 6000 empty joint names, 1000 points (255 MB in smc_node).
+    'trajectory of 6000 empty names, 1000 points': crafted('JointTrajectory', EMPTY, 1000),
+    'trajectory of 6000 names, 1000 empty points': crafted('JointTrajectory', DISTINCT, 1000),
+    'trajectory claiming 2^32-1 names': crafted('JointTrajectory', ['piston'], counts=2**32 - 1),
+    'trajectory claiming 2^32-1 points': crafted('JointTrajectory', ['piston'], 2**32 - 1),
+    'joint state of 12000 empty names': crafted('JointState', [None] * 12000),
+    'joint state claiming 2^32-1 names and values': crafted('JointState', ['piston'],
+                                                            counts=2**32 - 1),
+}
+
+
+@pytest.mark.parametrize('label', list(CRAFTED))
+def test_a_crafted_message_is_refused_within_a_small_multiple_of_its_size(label):
+    data = CRAFTED[label]
+    kind = 'JointState' if label.startswith('joint state') else 'JointTrajectory'
+    decode = cdr.decode_joint_state if kind == 'JointState' else cdr.decode_joint_trajectory
+    batch = (lambda b, o, n: cdr.joint_state_arrays(b, o, n, 'piston')) \
+        if kind == 'JointState' else cdr.joint_trajectory_arrays
+    buf, offsets, lengths = _pack([data])
+    bound = 8 * len(data) + 64 * 1024
+    for call in (lambda: decode(data), lambda: batch(buf, offsets, lengths)):
+        peak, error = _peak_bytes(call)
+        assert peak < bound, (label, peak, len(data), error)
+
+
+def test_crafted_pressure_and_clock_are_refused_without_allocating():
+    pressure = bytearray(serialize_message(fluid_pressure(1, 2.0, frame_id='c')))
+    pressure[12:16] = struct.pack('<I', 2**32 - 1)              # frame_id of 4 GB
+    buf, offsets, lengths = _pack([bytes(pressure)])
+    for call in (lambda: cdr.decode_fluid_pressure(bytes(pressure)),
+                 lambda: cdr.fluid_pressure_arrays(buf, offsets, lengths),
+                 lambda: cdr.message_size(bytes(pressure), 'sensor_msgs/msg/FluidPressure'),
+                 lambda: cdr.decode_clock(serialize_message(Clock())[:10])):
+        assert _peak_bytes(call)[0] < 64 * 1024
+
+
+def test_repeated_joint_names_are_refused_before_the_points():
+    with pytest.raises(cdr.CdrError, match='joint name "" appears twice'):
+        cdr.decode_joint_trajectory(crafted('JointTrajectory', EMPTY, 0))
+    with pytest.raises(cdr.CdrError, match='joint name "" appears twice'):
+        cdr.decode_joint_state(CRAFTED['joint state of 12000 empty names'])
+    with pytest.raises(cdr.CdrError, match='"piston" appears twice'):
+        cdr.decode_joint_state(serialize_message(joint_state(
+            1, names=('piston', 'piston'), position=(1.0, 2.0), velocity=(), effort=())))
+    with pytest.raises(cdr.CdrError, match='"piston" appears twice'):
+        cdr.decode_joint_trajectory(serialize_message(trajectory(
+            0, [(0, [1.0, 2.0], [], [], [])], joints=('piston', 'piston'))))
+
+
+def test_every_point_holds_one_value_per_joint_in_the_fields_it_fills():
+    with pytest.raises(cdr.CdrError, match='cannot fit'):   # a value per joint cannot fit
+        cdr.decode_joint_trajectory(CRAFTED['trajectory of 6000 names, 1000 empty points'])
+    with pytest.raises(cdr.CdrError, match='point 2 holds no values'):
+        cdr.decode_joint_trajectory(serialize_message(trajectory(
+            0, [(0, [1.0], [], [], [])] * 2 + [(0, [], [], [], [])] + [(0, [1.0], [], [], [])] * 5)))
+    with pytest.raises(cdr.CdrError, match='point 1: velocities holds 1 values for 2 joints'):
+        cdr.decode_joint_trajectory(serialize_message(trajectory(
+            0, [(0, [1.0, 2.0], [], [], [])] + [(0, [1.0, 2.0], [3.0], [], [])],
+            joints=('a', 'piston'))))
+    for n in (3, 8):                      # later points of point 1's layout, one of them short
+        points = [(k, [1.0, 2.0], [0.0, 0.0], [], []) for k in range(n)]
+        data = bytearray(serialize_message(trajectory(0, points, joints=('a', 'piston'))))
+        decoded = cdr.decode_joint_trajectory(bytes(data))
+        assert decoded.velocities.shape == (n, 2)
+        points[-1] = (n - 1, [1.0, 2.0], [0.0], [], [])
+        with pytest.raises(cdr.CdrError, match=f'point {n - 1}: velocities holds 1 values'):
+            cdr.decode_joint_trajectory(serialize_message(trajectory(
+                0, points, joints=('a', 'piston'))))

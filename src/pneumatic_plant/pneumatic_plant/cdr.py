@@ -23,6 +23,16 @@ Two ways in:
 The nodes also publish bytes built here (:func:`encode_joint_state`,
 :class:`JointStateTemplate`, :func:`encode_joint_trajectory`, ...), tested against rclpy's
 own deserializer. Times are integer nanoseconds (``sec * 1e9 + nanosec``).
+
+Bounds: bytes come from anyone on the network, so no decoder allocates more than a small
+multiple of the message's own size, and the cheap fields are checked before anything is
+allocated for the rest. A count or length is refused (:class:`CdrError`) when its elements
+cannot fit in the bytes left. Joint names must be unique (a repeated name, e.g. many empty
+ones, makes a joint's value ambiguous). In a JointTrajectory, each field a point fills
+holds exactly one value per joint, in the order of ``joint_names``, and every point fills
+at least one field (a point without values says nothing): the (points, joints) arrays are
+then at most four times the bytes of the values, and the point count is checked against
+that before they are allocated.
 """
 import struct
 from dataclasses import dataclass
@@ -88,8 +98,21 @@ class _Cursor:
         raw = bytes(self.data[start:start + length])
         return raw[:-1].decode('utf-8', errors='replace') if length else ''
 
+    def string_count(self):
+        count = self.u32()
+        if count > (self.end - self.pos) // 4:
+            raise CdrError(f'{count} strings cannot fit in {self.end} bytes')
+        return count
+
     def strings(self):
-        return [self.string() for _ in range(self.u32())]
+        return [self.string() for _ in range(self.string_count())]
+
+    def skip_strings(self):
+        """Steps over a sequence of strings without decoding them; returns its count."""
+        count = self.string_count()
+        for _ in range(count):
+            self._take(self.u32())
+        return count
 
     def f64(self):
         self.align(8)
@@ -173,6 +196,16 @@ class JointTrajectory:
                 self.accelerations[:, j], self.effort[:, j])
 
 
+def _check_unique(names):
+    """Raise CdrError naming the first joint name that appears twice in ``names``."""
+    if len(names) > 1 and len(set(names)) < len(names):
+        seen = set()
+        for name in names:
+            if name in seen:
+                raise CdrError(f'joint name "{name}" appears twice')
+            seen.add(name)
+
+
 def header_stamp_ns(data):
     """header.stamp (ns) of any message that starts with a std_msgs/Header."""
     _check_encapsulation(data)
@@ -222,6 +255,7 @@ def decode_joint_state(data):
             (length,) = _U32.unpack_from(data, pos)
             names.append(_text_at(data, pos + 4, length, end))
             pos += 4 + length
+        _check_unique(names)
         arrays = []
         for _ in range(3):
             pos = (pos + 3) & ~3
@@ -260,6 +294,8 @@ def decode_clock(data):
 #: count beyond what the bytes can hold is refused before anything is allocated for it.
 MIN_POINT_SIZE = 4 * 4 + 8
 
+TRAJECTORY_FIELDS = ('positions', 'velocities', 'accelerations', 'effort')
+
 
 def _point_fields(c):
     """One JointTrajectoryPoint at the cursor: (4 sequences, time_from_start ns)."""
@@ -272,21 +308,38 @@ def decode_joint_trajectory(data):
 
     Points after the first usually share one layout (same array lengths, 8-byte aligned
     starts); they are then read with one strided numpy view instead of point by point.
+
+    :raises CdrError: also for repeated joint names, a filled field without one value per
+        joint, a point without values, and a point count the bytes cannot hold at one
+        value per joint (checked before the arrays are allocated).
     """
     c = _Cursor(data)
     stamp, frame_id = c.stamp_ns(), c.string()
-    joint_names = c.strings()
+    names_at = c.pos
+    n_joints = c.skip_strings()
     count = c.u32()
-    if count > (c.end - c.pos) // MIN_POINT_SIZE:
-        raise CdrError(f'{count} trajectory points cannot fit in {c.end} bytes')
-    n_joints = len(joint_names)
+    # Every point fills at least one field with a value per joint (checked in store()).
+    if count > (c.end - c.pos) // (MIN_POINT_SIZE + 8 * n_joints):
+        raise CdrError(f'{count} trajectory points of {n_joints} joints cannot fit in '
+                       f'{c.end} bytes')
+    points_at, c.pos = c.pos, names_at
+    joint_names = c.strings()
+    _check_unique(joint_names)
+    c.pos = points_at
     out = np.full((4, count, n_joints), np.nan)
     times = np.zeros(count, dtype=np.int64)
 
     def store(k, fields, tfs):
+        filled = False
         for f, values in enumerate(fields):
-            n = min(len(values), n_joints)
-            out[f, k, :n] = values[:n]
+            if values:
+                if len(values) != n_joints:
+                    raise CdrError(f'point {k}: {TRAJECTORY_FIELDS[f]} holds {len(values)} '
+                                   f'values for {n_joints} joints')
+                out[f, k] = values
+                filled = True
+        if not filled and n_joints:
+            raise CdrError(f'point {k} holds no values')
         times[k] = tfs
 
     done = 0
@@ -311,10 +364,9 @@ def _uniform_points(c, data, count, n_joints, out, times, store):
     fields, tfs = _point_fields(c)
     store(1, fields, tfs)
     stride = c.pos - start
-    lengths = tuple(len(f) for f in fields)
+    lengths = tuple(len(f) for f in fields)          # each 0 or n_joints: store() checked
     rest = count - 2
-    if ((start - ENCAPSULATION_SIZE) % 8 or max(lengths) > n_joints
-            or c.pos + rest * stride > c.end):
+    if (start - ENCAPSULATION_SIZE) % 8 or c.pos + rest * stride > c.end:
         return 2
     dtype = _point_dtype(lengths, stride)
     if dtype is None:
