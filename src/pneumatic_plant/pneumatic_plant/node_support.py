@@ -14,8 +14,10 @@ from threading import get_native_id as threading_native_id
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
-from .params import ConfigError, load_parameters, require
+from . import stop_signals
+from .params import ConfigError, load_parameters, read_file, require
 
 
 def declare_config(node, extra=None, read_only=()):
@@ -209,14 +211,22 @@ def freeze_garbage():
     gc.freeze()
 
 
+def running(context):
+    """True while the node should go on: its context is up and no stop was requested
+    (SIGINT, SIGTERM: :mod:`pneumatic_plant.stop_signals`). A node's own loop tests this
+    between two steps."""
+    request = stop_signals.stop_request()
+    return context.ok() and not (request is not None and request.requested)
+
+
 def spin(executor, context):
-    """Serve callbacks until the context shuts down.
+    """Serve callbacks until the context shuts down or a stop is requested.
 
     A loop of ``spin_once`` rather than ``executor.spin()``: with rclpy 7.1.6's
     EventsExecutor, ``spin()`` was seen never to fire timers on this machine, while
     ``spin_once`` does; for the SingleThreadedExecutor the loop is what ``spin()`` does.
     """
-    while context.ok():
+    while running(context):
         try:
             executor.spin_once(timeout_sec=0.5)
         except (RuntimeError, ExternalShutdownException):
@@ -251,29 +261,104 @@ def _start_profiler():
     return profiler
 
 
-def run(node_class, args=None, executor_class=None):
-    """``main()`` of every node: init, construct, spin until Ctrl-C, clean exit.
+def ros_arguments(argv):
+    """The tokens inside ``argv``'s ``--ros-args`` sections (a section ends at ``--`` or
+    at the next ``--ros-args``), in order."""
+    tokens, inside = [], False
+    for token in argv:
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside:
+            tokens.append(token)
+    return tokens
 
-    A ConfigError at construction (a bad parameter) stops the process with exit code 2 and
-    a one-line message naming the parameter. The executor is the node's ``executor``
-    parameter when it has one; a node with a ``spin(executor)`` method runs its own loop.
+
+def params_files(argv):
+    """The ``--params-file`` paths of ``argv``'s ROS arguments, in order."""
+    tokens = ros_arguments(argv)
+    return [tokens[i + 1] for i, token in enumerate(tokens[:-1]) if token == '--params-file']
+
+
+def check_params_files(argv):
+    """Each ``--params-file`` of ``argv`` must be a parameter file rcl can parse
+    (:func:`pneumatic_plant.params.read_file`); else ConfigError naming the file and the
+    problem. Called before rclpy.init, whose own failure is a traceback without the cause."""
+    for path in params_files(argv):
+        read_file(path)
+
+
+def unused_overrides(node):
+    """Names of the parameters given to ``node`` (``-p``, ``--params-file``) that it has
+    not declared: nothing reads them (a misspelt name, another node's parameter)."""
+    overrides = getattr(node, '_parameter_overrides', {})   # rclpy keeps no public view
+    return sorted(name for name in overrides if not node.has_parameter(name))
+
+
+def _init(name, args):
+    """rclpy.init without rclpy's signal handlers; a message and exit code 2 on bad ROS
+    arguments (None when it worked)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    try:
+        check_params_files(sys.argv if args is None else args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except ConfigError as exc:
+        print(f'[FATAL] {name}: {exc}', file=sys.stderr)
+        return 2
+    except _rclpy.RCLError as exc:        # an argument rcl cannot parse (-p x, ...)
+        print(f'[FATAL] {name}: bad ROS arguments: {str(exc).splitlines()[0]}',
+              file=sys.stderr)
+        return 2
+    return None
+
+
+def _waker(node, executor):
+    """A callable that ends ``executor``'s current wait, for another thread to call."""
+    if isinstance(executor, rclpy.executors.Executor):
+        # Its wake() only has the wait set rebuilt; a guard condition with a callback is
+        # work, and spin_once returns after it.
+        return node.create_guard_condition(lambda: None).trigger
+    return executor.wake          # the EventsExecutor takes no guard conditions
+
+
+def run(node_class, args=None, executor_class=None):
+    """``main()`` of every node: init, construct, spin until stopped, clean exit.
+
+    SIGINT and SIGTERM only request the stop (:mod:`pneumatic_plant.stop_signals`): the
+    node is built whole even when one comes meanwhile, the spin ends between two
+    callbacks, and then, in this order and with the context still valid, the node's
+    ``shutdown()`` (once), the executor's shutdown, ``destroy_node`` and the context's
+    shutdown; the exit code is the node's ``exit_code`` (0 unless it failed).
+
+    A bad ``--params-file`` or ROS argument, or a ConfigError at construction (a bad
+    parameter), stops the process with exit code 2 and a one-line message naming the
+    file or parameter. A parameter given that the node does not have is named in a
+    warning. The executor is the node's ``executor`` parameter when it has one; a node
+    with a ``spin(executor)`` method runs its own loop, testing :func:`running`.
     """
-    rclpy.init(args=args)
+    stop = stop_signals.take_over()
+    name = getattr(node_class, 'node_name', node_class.__name__)
+    code = _init(name, args)
+    if code is not None:
+        return code
     try:
         node = node_class()
     except ConfigError as exc:
-        name = getattr(node_class, 'node_name', node_class.__name__)
         print(f'[FATAL] {name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         rclpy.try_shutdown()
         return 0
     except Exception:
-        # Ctrl-C while the node was being built shuts the context down under it.
+        # The node's own code shut the context down while it was being built.
         if rclpy.ok():
             raise
         return 0
+    for unused in unused_overrides(node):
+        node.get_logger().warn(f'parameter "{unused}" was given but {node.get_name()} has '
+                               'no such parameter: ignored')
     try:
         if executor_class is not None:
             executor = executor_class()
@@ -282,22 +367,26 @@ def run(node_class, args=None, executor_class=None):
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
     except ConfigError as exc:
-        print(f'[FATAL] {getattr(node_class, "node_name", node_class.__name__)}: {exc}',
-              file=sys.stderr)
+        print(f'[FATAL] {name}: {exc}', file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
     executor.add_node(node)
+    wake = _waker(node, executor)
+    stop.add_waker(wake)
     freeze_garbage()
     profiler = _start_profiler()
     try:
-        if hasattr(node, 'spin'):
+        if stop.requested:
+            pass                  # the signal came while the node was being built
+        elif hasattr(node, 'spin'):
             node.spin(executor)
         else:
             spin(executor, node.context)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except ExternalShutdownException:
+        pass                      # the node's own code shut the context down
     finally:
+        stop.remove_waker(wake)
         if profiler is not None:
             profiler.disable()
             profiler.dump_stats(_profile_path(node))

@@ -137,3 +137,50 @@ def test_durations_must_be_finite_and_positive():
     for bad in (0.0, -1.0, float('inf'), float('nan')):
         with pytest.raises(ConfigError, match=r'"x\.a" = .*must be > 0 s'):
             check_durations(SimpleNamespace(a=bad), ('a',), prefix='x.')
+
+
+def test_require_takes_a_value_of_its_kind_only_an_integer_also_for_a_float():
+    # issue 10, 8: -p lockstep_subscribers:=1.5 ran with 1.
+    assert require({'n': 3}, 'n', int) == 3
+    for bad, shown in ((1.5, '1.5'), (2.0, '2.0'), ('3', "'3'"), (True, 'True')):
+        with pytest.raises(ConfigError, match=f'"n" = {shown} is not an integer'):
+            require({'n': bad}, 'n', int)
+    assert require({'x': 2}, 'x') == 2.0 and isinstance(require({'x': 2}, 'x'), float)
+    with pytest.raises(ConfigError, match='"x" = \'2.5\' is not a float'):
+        require({'x': '2.5'}, 'x')
+    assert require({'s': 'lockstep'}, 's', str) == 'lockstep'
+    with pytest.raises(ConfigError, match='"s" = 5 is not a string'):
+        require({'s': 5}, 's', str)
+
+
+def test_an_exponent_without_sign_is_a_float_as_rcl_reads_it(tmp_path):
+    path = write(tmp_path, 'f.yaml', 'n:\n  ros__parameters:\n    a: 1.0e5\n    b: 1e-6\n'
+                 '    c: 10\n    d: "1.0e5"\n')
+    assert read_file(path) == {'n': {'a': 1e5, 'b': 1e-6, 'c': 10, 'd': '1.0e5'}}
+
+
+@pytest.mark.parametrize('text, message', [
+    ('plant_node: [\n', r'is not valid YAML: .*\(line 2, column 1\)$'),
+    ('- a\n- b\n', 'expected a mapping of node names'),
+    ('plant_node:\n  a: 1\n', 'node "plant_node" has no ros__parameters'),
+    ('plant_node:\n  ros__parameters:\n', 'ros__parameters must be a mapping'),
+    ('plant_node:\n  ros__parameters: {a: 1}\n  other: 2\n',
+     'only ros__parameters may be given, not other'),
+    ('plant_node:\n  ros__parameters: {a: [1, x]}\n', r'"a" mixes types in one list \(int, str\)'),
+    ('plant_node:\n  ros__parameters: {a: [1, 2.5]}\n', r'mixes types in one list \(float, int\)'),
+])
+def test_a_file_rcl_cannot_parse_is_refused_in_one_line_naming_it(tmp_path, text, message):
+    """Each of these makes rclpy.init fail with "Couldn't parse params file" (checked with
+    rclpy 7.1.6): read_file says why first, in one line naming the file (issue 10, 6)."""
+    path = write(tmp_path, 'bad.yaml', text)
+    with pytest.raises(ConfigError, match=message) as error:
+        read_file(path)
+    assert str(path) in str(error.value) and '\n' not in str(error.value)
+
+
+def test_files_rcl_accepts_are_read(tmp_path):
+    nested = write(tmp_path, 'ns.yaml', '/rig:\n  driver_node:\n    ros__parameters: {a: 1}\n'
+                   'lab:\n  cell:\n    plant_node:\n      ros__parameters: {b: [1, 2]}\n')
+    assert read_file(nested) == {'/rig/driver_node': {'a': 1},
+                                 '/lab/cell/plant_node': {'b': [1, 2]}}
+    assert read_file(write(tmp_path, 'empty.yaml', '')) == {}
