@@ -1,45 +1,124 @@
 """compare over real topics: the paper's trial in realtime, with plant_node and through the
-hardware path (device_emulator + driver_node), and its command-line checks.
+hardware path (device_emulator + driver_node), a trial shorter than the steady-state window
+in lockstep, and the command-line checks (re-running into a run: test_compare.py).
 
-The realtime runs assert that the loop closes and tracks at 1 kHz (a steady error of a
-few tenths of a millimetre here; an open loop is off by ~100 mm); how close the two
-plants come is measured in docs/hardware.md, not asserted. Run with ``-s`` to see them.
+The realtime runs assert what compare's realtime mode must do on any machine, a busy one
+included (.ci/run runs them beside one busy process per core): the trial runs to its end
+(the evaluator's duration of sample time) with every contract topic recorded, the
+controller answers the plant's samples (commands stamped with recorded samples) and the
+plant side receives the commands; and the trial is either complete (exit 0) or, when the
+evaluator finds a stream missing, compare says so loudly and exits 3. What share of the
+samples a command answers in time is load: on an idle machine over 99 %, beside two busy
+loops (and other work, load 10-30) 5-45 % here, and below the evaluator's 10 % the
+command stream counts as missing. How closely the loop tracks at 1 kHz depends on the
+load too (beside two busy loops here, plant_node: steady max |e| 1.9 mm in one run and
+470 mm in another; the hardware path 381 mm, the driver gone safe 5 times, as designed):
+it is measured by ``make bench`` (part realtime, docs/performance.md) and in docs/hardware.md,
+and printed here (run with ``-s``), not asserted. Tracking itself is asserted in lockstep
+(test_controllers_ros.py), where it does not depend on the load.
 """
 import json
 import subprocess
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from pneumatic_eval import analyze, compare
+from pneumatic_eval import bag_reader, compare, trial
 from pneumatic_eval.processes import executable, ros_environment
+from pneumatic_plant.model import AxisParameters
+from pneumatic_plant.params import load_parameters
 
 TRIAL_S = 4.0
 STEADY_AFTER_S = 2.0
+CONTRACT_TOPICS = ('/state', '/chamber_1/pressure', '/chamber_2/pressure', '/valve/command',
+                   '/reference')
+
+
+def run_compare(domain, out, *args, timeout=240):
+    return subprocess.run([executable('pneumatic_eval', 'compare'), '--out', str(out), *args],
+                          env=ros_environment(domain), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def evaluate(bag: Path):
+    """(Evaluation, metrics as a dict) of a bag, as analyze computes them."""
+    axis = AxisParameters.from_parameters(load_parameters('evaluator_node'))
+    recording = bag_reader.read_bag(bag)
+    evaluation = trial.evaluate(recording.trial, axis.conductance_max, axis.voltage_max,
+                                STEADY_AFTER_S)
+    return evaluation, evaluation.metrics.as_dict()
+
+
+def last_diagnostics(bag: Path, name: str) -> dict:
+    """{key: value string} of the last DiagnosticStatus called ``name`` in the bag."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    values = {}
+    for path in sorted(bag.glob('*.mcap')):
+        with open(path, 'rb') as stream:
+            for _, _, message in make_reader(stream).iter_messages(topics=['/diagnostics']):
+                for status in deserialize_message(message.data, DiagnosticArray).status:
+                    if status.name == name:
+                        values = {kv.key: kv.value for kv in status.values}
+    return values
 
 
 @pytest.mark.ros
 @pytest.mark.parametrize('plant', ['sim', 'emulator'])
-def test_realtime_trial_tracks_with_either_plant(ros_domain, tmp_path, plant):
+def test_realtime_trial_closes_the_loop_with_either_plant(ros_domain, tmp_path, plant):
     out = tmp_path / plant
-    result = subprocess.run(
-        [executable('pneumatic_eval', 'compare'), '--out', str(out), '--controllers', 'smc',
-         '--mode', 'realtime', '--plant', plant, '--duration', str(TRIAL_S),
-         '--priority', '70'],
-        env=ros_environment(ros_domain), capture_output=True, text=True, timeout=240)
-    assert result.returncode == 0, result.stdout + result.stderr
+    result = run_compare(ros_domain, out, '--controllers', 'smc', '--mode', 'realtime',
+                         '--plant', plant, '--duration', str(TRIAL_S), '--priority', '70')
+    # 3: the evaluator found a stream missing (on a busy machine: commands answering fewer
+    # than 10 % of the samples in time); compare must then say so, never stay silent.
+    assert result.returncode in (0, compare.EXIT_INCOMPLETE), result.stdout + result.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['assumptions']['plant'] == plant
     assert summary['assumptions']['mode'] == 'realtime'
     entry = summary['controllers']['smc']
-    assert entry['samples'] >= 0.95 * TRIAL_S * 1000
-    report = out / 'a.json'
-    assert analyze.main([str(out / 'smc' / 'bag'), '--steady-state-after',
-                         str(STEADY_AFTER_S), '--json', str(report), '--quiet']) == 0
-    metrics = json.loads(report.read_text())[0]['metrics']
-    print(f'{plant}: steady max |e| {metrics["steady_max_abs_error_m"] * 1e3:.3f} mm, '
-          f'unmatched commands {metrics["unmatched_command"]} of {metrics["samples"]}')
-    assert metrics['steady_max_abs_error_m'] < 5e-3
-    assert metrics['unmatched_command'] < 0.1 * metrics['samples']
+    if result.returncode == compare.EXIT_INCOMPLETE:
+        assert entry['incomplete'] and entry['missing_topics'] and entry['I_eu'] is None
+        assert f'compare: WARNING: {entry["incomplete"]}' in result.stderr
+        assert entry['incomplete'] in summary['warnings']
+    else:
+        assert entry['incomplete'] is None and entry['missing_topics'] == []
+    bag = out / 'smc' / 'bag'
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['end_reason'] == 'duration reached'
+    recorded = report['recorded_messages']
+    assert all(recorded.get(topic, 0) > 0 for topic in CONTRACT_TOPICS), recorded
+    evaluation, m = evaluate(bag)
+    e = evaluation.y_d - evaluation.y
+    steady = (evaluation.t_s >= STEADY_AFTER_S) & np.isfinite(e)
+    assert steady.any()
+    plant_side = last_diagnostics(bag, 'plant_node: loop' if plant == 'sim'
+                                  else 'driver_node: device link')
+    print(f'{plant}: evaluator warnings {entry["warnings"]}')
+    print(f'{plant}: after {STEADY_AFTER_S:g} s: RMS e '
+          f'{np.sqrt(np.mean(np.square(e[steady]))) * 1e3:.3f} mm, max |e| '
+          f'{np.max(np.abs(e[steady])) * 1e3:.3f} mm; unmatched commands '
+          f'{m["unmatched_command"]} of {m["samples"]}; plant side: ' + ', '.join(
+              f'{k} {plant_side.get(k)}' for k in ('commands_received', 'late_commands',
+                                                  'stale_events', 'device_watchdog_trips')
+              if k in plant_side))
+    assert m['samples'] - m['unmatched_command'] > 0       # commands answer samples
+    assert int(plant_side['commands_received']) > 0
+
+
+@pytest.mark.ros
+def test_a_trial_shorter_than_the_steady_state_window(ros_domain, tmp_path):
+    out = tmp_path / 'short'
+    result = run_compare(ros_domain, out, '--controllers', 'smc', '--duration', '0.5')
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'Traceback' not in result.stderr
+    assert '[1] smc: n/a: no error sample from 1 s on' in result.stdout
+    entry = json.loads((out / 'summary.json').read_text())['controllers']['smc']
+    assert entry['steady_max_abs_error_m'] is None and entry['I_eu'] > 0
+    assert 'steady_max_abs_error_m' in entry['unavailable']
+    assert (out / 'figures' / 'smc' / 'trajectory.png').is_file()
 
 
 @pytest.mark.parametrize('argv, words', [

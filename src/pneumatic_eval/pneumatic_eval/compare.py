@@ -7,8 +7,22 @@ evaluator stop by themselves; the rest is stopped, and every process is stopped 
 or Ctrl-C. Then the table of the paper's figures beside ours is printed, and DIR holds
 summary.json, each run's bag (with the evaluator's report.json) and its figures.
 
-    ros2 run pneumatic_eval compare --out DIR [--controllers pid,fl,smc]
+    ros2 run pneumatic_eval compare --out DIR [--force] [--controllers pid,fl,smc]
         [--duration S] [--mode lockstep|realtime] [--plant sim|emulator] [--priority P]
+
+DIR must be new, empty, or an earlier run of compare; a non-empty directory compare did
+not make is refused unless ``--force``. Re-run into its own run, compare replaces the runs
+of the controllers it runs only once every trial has completed, and puts them back if one
+fails (:mod:`pneumatic_eval.run_directory`). A figure that cannot be computed (e.g. max |e|
+after the first period of a trial shorter than that) is ``null`` in summary.json, with the
+reason under ``unavailable``, and ``n/a`` in the table.
+
+Exit codes: 0 done; 1 a node failed or timed out (the message names its log), or the
+figures could not be written; 2 bad options, configuration or --out; 3
+(:data:`EXIT_INCOMPLETE`) every trial ran but one has no I(e,u): a contract topic missing
+(the evaluator's ``missing_topics``) or no sample had both an error and a command;
+the warning names the trial and the topics, and summary.json holds it under ``warnings``
+and the trial's ``incomplete``; 130 interrupted (SIGINT, SIGTERM).
 
 ``--plant emulator`` (realtime only) runs the hardware path instead of plant_node:
 device_emulator (the model behind the UDP device protocol) and driver_node, with the same
@@ -16,6 +30,7 @@ controller, reference and evaluator (docs/hardware.md).
 """
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -25,11 +40,14 @@ from pathlib import Path
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError, config_dir, load_parameters
 
-from . import paper
+from . import paper, run_directory
 from .processes import ProcessGroup, ros_environment, wait_any
 
 CONTROLLERS = {'pid': 'pid_node', 'fl': 'fl_node', 'smc': 'smc_node'}
 REPORT_NAME = 'report.json'
+#: Exit code: every trial ran, but one has no I(e,u) (a contract topic missing, or no
+#: sample had both an error and a command); the table and summary.json say which.
+EXIT_INCOMPLETE = 3
 
 
 class RunError(RuntimeError):
@@ -74,24 +92,29 @@ def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                 '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
                                 '-p', 'lockstep_subscribers:=2', *plant_rt)
-        elif plant_kind == 'emulator':
-            emulator = group.start('pneumatic_plant', 'device_emulator', '--duration',
-                                   str(duration + 30.0))
-            if priority > 0:      # a plain process: its priority is set from here
-                try:
-                    os.sched_setscheduler(emulator.pid, os.SCHED_FIFO,
-                                          os.sched_param(priority + 10))
-                except OSError as exc:
-                    print(f'compare: device_emulator stays at normal priority ({exc})',
-                          file=sys.stderr)
-            plant = group.start('pneumatic_plant', 'driver_node', '--ros-args', *plant_rt)
-            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
         else:
-            # Realtime: the trial starts with the reference, once everything else is up.
-            plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
-                                '-p', 'clock_mode:=realtime',
-                                '-p', f'duration:={duration + 30.0}', *plant_rt)
+            # Realtime: the reference first, so that the plant's samples (from which the
+            # evaluator counts the trial) start within it; the plant side runs until
+            # stopped (a wall-clock limit of its own would cut a trial that starts late
+            # on a busy machine): the run's timeout and compare's exit bound it.
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
+            if plant_kind == 'emulator':
+                emulator = group.start('pneumatic_plant', 'device_emulator', '--duration', '0')
+                if priority > 0:      # a plain process: its priority is set from here
+                    try:
+                        os.sched_setscheduler(emulator.pid, os.SCHED_FIFO,
+                                              os.sched_param(priority + 10))
+                    except OSError as exc:
+                        print(f'compare: device_emulator stays at normal priority ({exc})',
+                              file=sys.stderr)
+                # The emulator is the simulated path: the managed driver configures and
+                # activates itself (on a rig this stays off: docs/hardware.md).
+                plant = group.start('pneumatic_plant', 'driver_node', '--ros-args',
+                                    '-p', 'autostart:=true', *plant_rt)
+            else:
+                plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
+                                    '-p', 'clock_mode:=realtime', '-p', 'duration:=0.0',
+                                    *plant_rt)
         deadline = time.monotonic() + timeout
         finished = wait_any([evaluator, plant] + group.processes, timeout)
         if finished is None:
@@ -133,31 +156,120 @@ def assumptions(axis, duration, mode):
     }
 
 
-def summary_entry(report, out_dir, controller, mode):
-    """The summary.json object of one run, from the evaluator's report."""
-    m = report['metrics']
-    return {
-        'I_eu': m['I_eu'], 'rms_error_m': m['rms_error_m'],
-        'max_abs_error_m': m['max_abs_error_m'],
-        'steady_max_abs_error_m': m['steady_max_abs_error_m'],
-        'rms_voltage_v': m['rms_voltage_v'], 'max_abs_voltage_v': m['max_abs_voltage_v'],
-        'samples': m['samples'], 'duration_s': m['duration_s'], 'mode': mode,
-        'bag': str(Path(controller) / 'bag'),
+#: The figures of a run that summary.json holds (None where not computed).
+FIGURES = ('I_eu', 'rms_error_m', 'max_abs_error_m', 'steady_max_abs_error_m',
+           'rms_voltage_v', 'max_abs_voltage_v')
+
+
+def _available(value):
+    return isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def unavailable(metrics, missing_topics=(), topics=None):
+    """Why each figure of ``metrics`` (a report's, JSON: None where not computed) is missing.
+
+    :param missing_topics: roles of the contract topics the evaluator found missing.
+    :param topics: role -> topic name (the report's ``topics``), to name them.
+    :returns: {figure: reason} for the figures of :data:`FIGURES` that are None or NaN.
+    """
+    topics = topics or {}
+    samples = metrics.get('samples') or 0
+
+    def first(*reasons):
+        return next((r for r in reasons if r), None)
+
+    def absent(*roles):
+        names = [topics.get(r, r) for r in roles if r in missing_topics]
+        return f'{", ".join(names)} missing (the evaluator\'s warnings say why)' if names else None
+
+    def every(count, text):
+        return text if samples > 0 and (metrics.get(count) or 0) >= samples else None
+
+    few = f'{samples} state sample(s): too few for a figure' if samples < 2 else None
+    error = first(absent('state', 'reference'), few,
+                  every('uncovered_reference', 'no sample lies within the reference'),
+                  every('non_finite_position', 'no finite position'),
+                  'no sample has a finite error')
+    voltage = first(absent('command'), few,
+                    every('unmatched_command', 'no command answered any sample'),
+                    'no finite command voltage')
+    steady_from = metrics.get('steady_state_after_s')
+    steady_from = 1.0 if steady_from is None else steady_from
+    reasons = {
+        'I_eu': first(absent(*missing_topics), few,
+                      None if _available(metrics.get('rms_error_m')) else error,
+                      None if _available(metrics.get('rms_voltage_v')) else voltage,
+                      'no interval between two samples with both an error and a command'),
+        'rms_error_m': error, 'max_abs_error_m': error,
+        'steady_max_abs_error_m': first(
+            None if _available(metrics.get('max_abs_error_m')) else error,
+            f'no error sample from {steady_from:g} s on, where the steady state starts '
+            '(the trial is shorter)'),
+        'rms_voltage_v': voltage, 'max_abs_voltage_v': voltage,
     }
+    return {key: reasons[key] for key in FIGURES if not _available(metrics.get(key))}
+
+
+def summary_entry(report, controller, mode):
+    """The summary.json object of one run, from the evaluator's report: its figures (None
+    where not computed, the reason in ``unavailable``), the contract topics the evaluator
+    found missing (``missing_topics``, roles), its ``warnings``, and ``incomplete``:
+    the warning that the trial has no index (None when it has one)."""
+    m = report['metrics']
+    missing = list(report.get('missing_topics') or [])
+    topics = report.get('topics') or {}
+    entry = {key: m.get(key) if _available(m.get(key)) else None for key in FIGURES}
+    entry.update({
+        'samples': m['samples'], 'duration_s': m['duration_s'],
+        'unmatched_command': m.get('unmatched_command'), 'mode': mode,
+        'bag': str(Path(controller) / 'bag'),
+        'missing_topics': missing,
+        'warnings': list(report.get('warnings') or []),
+        'unavailable': unavailable(m, missing, topics),
+    })
+    if missing:
+        names = ', '.join(topics.get(role, role) for role in missing)
+        entry['incomplete'] = (f'the {controller} trial is incomplete: {names} missing; '
+                               'its I(e,u) is not reported')
+    elif entry['I_eu'] is None:
+        entry['incomplete'] = (f'the {controller} trial has no I(e,u): '
+                               f'{entry["unavailable"]["I_eu"]}')
+    else:
+        entry['incomplete'] = None
+    return entry
 
 
 def format_table(summary):
-    """The comparison table as text: the paper's figures beside ours."""
+    """The comparison table as text: the paper's figures beside ours. A figure that could
+    not be computed is shown as ``n/a [k]``, note k below the table giving the reason."""
+    notes = {}
+
+    def cell(entry, name, key, scale, fmt, width, unit=''):
+        value = entry.get(key)
+        if _available(value):
+            return f'{value * scale:>{width}{fmt}}{unit}'
+        reason = entry.get('unavailable', {}).get(key, 'not computed')
+        k = notes.setdefault((name, reason), len(notes) + 1)
+        return f'{f"n/a [{k}]":>{width + len(unit)}}'
+
     lines = [f'{"controller":<11}{"I(e,u) paper":>14}{"I(e,u) ours":>13}'
              f'{"max|e| paper":>14}{"max|e| ours*":>14}{"RMS e ours":>12}{"RMS V":>8}']
     for name, ours in summary['controllers'].items():
         theirs = summary['paper'][name]
-        lines.append(f'{name:<11}{theirs["I_eu"]:>14.4e}{ours["I_eu"]:>13.4e}'
-                     f'{theirs["max_error_m"] * 1e3:>11.2f} mm{ours["steady_max_abs_error_m"] * 1e3:>11.3f} mm'
-                     f'{ours["rms_error_m"] * 1e3:>9.3f} mm{ours["rms_voltage_v"]:>8.2f}')
-    ranking = sorted(summary['controllers'], key=lambda c: summary['controllers'][c]['I_eu'])
+        lines.append(f'{name:<11}{theirs["I_eu"]:>14.4e}'
+                     + cell(ours, name, 'I_eu', 1.0, '.4e', 13)
+                     + f'{theirs["max_error_m"] * 1e3:>11.2f} mm'
+                     + cell(ours, name, 'steady_max_abs_error_m', 1e3, '.3f', 11, ' mm')
+                     + cell(ours, name, 'rms_error_m', 1e3, '.3f', 9, ' mm')
+                     + cell(ours, name, 'rms_voltage_v', 1.0, '.2f', 8))
+    ranked = [c for c, entry in summary['controllers'].items() if _available(entry['I_eu'])]
+    ranked.sort(key=lambda c: summary['controllers'][c]['I_eu'])
+    unranked = [c for c in summary['controllers'] if c not in ranked]
     lines.append('* max |e| after the first reference period; ranking by I(e,u): '
-                 + ' < '.join(ranking) + ' (paper: smc < fl < pid)')
+                 + (' < '.join(ranked) or 'none') + ' (paper: smc < fl < pid)'
+                 + (f'; not ranked: {", ".join(unranked)}' if unranked else ''))
+    for (name, reason), k in notes.items():
+        lines.append(f'[{k}] {name}: n/a: {reason}')
     return '\n'.join(lines)
 
 
@@ -171,7 +283,10 @@ def write_figures(out_dir, controllers):
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog='compare', description=__doc__.split('\n\n')[0])
-    parser.add_argument('--out', required=True, type=Path, help='output directory')
+    parser.add_argument('--out', required=True, type=Path,
+                        help='output directory: new, empty, or an earlier run of compare')
+    parser.add_argument('--force', action='store_true',
+                        help='write into a non-empty directory compare did not make')
     parser.add_argument('--controllers', default='pid,fl,smc',
                         help='comma-separated, from: ' + ', '.join(CONTROLLERS))
     parser.add_argument('--duration', type=float, default=5.0, help='trial length, s')
@@ -185,7 +300,8 @@ def parse_args(argv):
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
-    args.controllers = [c.strip() for c in args.controllers.split(',') if c.strip()]
+    args.controllers = list(dict.fromkeys(c.strip() for c in args.controllers.split(',')
+                                          if c.strip()))
     unknown = [c for c in args.controllers if c not in CONTROLLERS]
     if unknown or not args.controllers:
         parser.error(f'unknown controller(s) {unknown}; choose from {", ".join(CONTROLLERS)}')
@@ -209,34 +325,65 @@ def main(argv=None):
         print(f'compare: {exc}', file=sys.stderr)
         return 2
     out_dir = args.out
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        own = run_directory.claim(out_dir, args.force)
+    except run_directory.OutputError as exc:
+        print(f'compare: {exc}', file=sys.stderr)
+        return 2
+    if not own:
+        print(f'compare: --force: writing into {out_dir}, which compare did not make',
+              file=sys.stderr)
     env = ros_environment()
     timeout = args.timeout or 60.0 + 20.0 * args.duration
     summary = {'paper': {c: paper.REPORTED[c] for c in args.controllers}, 'controllers': {},
                'assumptions': assumptions(axis, args.duration, args.mode)}
     summary['assumptions'].update(plant=args.plant, realtime_priority=args.priority)
+    replacements = run_directory.Replacements(out_dir)
     try:
         for controller in args.controllers:
             t0 = time.monotonic()
             print(f'compare: {controller} ({args.mode}, {args.duration:g} s, plant '
                   f'{args.plant}) ...', flush=True)
+            replacements.begin(controller)
             report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout,
                                args.plant, args.priority)
-            summary['controllers'][controller] = summary_entry(report, out_dir, controller,
-                                                               args.mode)
+            summary['controllers'][controller] = summary_entry(report, controller, args.mode)
             summary['controllers'][controller]['wall_time_s'] = round(time.monotonic() - t0, 2)
-    except RunError as exc:
-        print(f'compare: {exc}', file=sys.stderr)
+    except (RunError, KeyboardInterrupt) as exc:
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        print('compare: interrupted; all nodes stopped' if interrupted else f'compare: {exc}',
+              file=sys.stderr)
+        for note in replacements.abort():
+            print(f'compare: {note}', file=sys.stderr)
+        return 130 if interrupted else 1
+    entries = summary['controllers']
+    summary['warnings'] = ([e['incomplete'] for e in entries.values() if e['incomplete']]
+                           + [f'{c}: {w}' for c, e in entries.items() for w in e['warnings']])
+    path = out_dir / 'summary.json'
+    try:
+        path.with_suffix('.tmp').write_text(json.dumps(summary, indent=2) + '\n')
+        path.with_suffix('.tmp').replace(path)
+    except OSError as exc:
+        print(f'compare: cannot write {path}: {exc.strerror}', file=sys.stderr)
+        for note in replacements.abort():
+            print(f'compare: {note}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print('compare: interrupted; all nodes stopped', file=sys.stderr)
-        return 130
-    (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    replacements.commit()
     print(format_table(summary))
-    if write_figures(out_dir, args.controllers) != 0:
+    for warning in summary['warnings']:
+        print(f'compare: WARNING: {warning}', file=sys.stderr)
+    # An incomplete trial's bag may lack a topic the figures need: figures of the others.
+    complete = [c for c in args.controllers if not entries[c]['incomplete']]
+    if complete and write_figures(out_dir, complete) != 0:
         print('compare: figures could not be written (see above)', file=sys.stderr)
         return 1
     print(f'compare: summary.json, bags and figures in {out_dir}')
+    if len(complete) < len(args.controllers):
+        print(f'compare: no figures of the incomplete trial(s) '
+              f'{", ".join(c for c in args.controllers if c not in complete)}', file=sys.stderr)
+        print(f'compare: exit {EXIT_INCOMPLETE}: a trial has no I(e,u) (see the warnings '
+              'above and summary.json)', file=sys.stderr)
+        return EXIT_INCOMPLETE
     return 0
 
 

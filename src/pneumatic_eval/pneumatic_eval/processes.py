@@ -3,13 +3,21 @@
 launch and launch_ros are not available as wheels, so ``compare``, ``bench`` and the tests
 start the installed executables themselves: found through the ament index like
 ``ros2 run`` (``<prefix>/lib/<package>/<executable>``), each with its own log file, and
-stopped together, SIGINT first and SIGKILL after a grace period, whatever happens.
+stopped together, SIGINT first and SIGKILL after a grace period, whatever happens. A node
+process gets SIGTERM when the process that started it dies, however it dies (kill -9
+included: Linux's parent-death signal), so no node outlives ``compare`` or ``bench``.
 """
+import ctypes
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
+
+_PR_SET_PDEATHSIG = 1
+# Loaded here, not in the child between fork and exec (no dlopen there).
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
 
 
 def executable(package, name):
@@ -36,6 +44,16 @@ def ros_environment(domain=None, base=None):
     return env
 
 
+def _stop_with_parent(parent_pid):
+    """The child's pre-exec step: SIGTERM when the parent dies (also if it already has)."""
+    def arm():
+        if _LIBC is not None:
+            _LIBC.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+    return arm
+
+
 class NodeProcess:
     """One node process, its stdout and stderr in ``log_path``.
 
@@ -52,7 +70,8 @@ class NodeProcess:
         self._log = open(self.log_path, 'w')
         self.process = subprocess.Popen(self.command, env=env, stdout=self._log,
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                        start_new_session=True)
+                                        start_new_session=True,
+                                        preexec_fn=_stop_with_parent(os.getpid()))
 
     @property
     def pid(self):

@@ -1,0 +1,241 @@
+"""compare without ROS: its output directory (--out, --force, re-runs), the table and
+summary.json when a figure cannot be computed, and the exit code of an incomplete trial.
+
+The trials are replaced by a fake ``run_trial`` that writes what a run writes (logs, a bag
+directory with report.json) and returns the report; the reports' metrics come from
+:func:`pneumatic_eval.metrics.trial_metrics` on synthetic samples, made JSON as the
+evaluator makes them (NaN as null).
+"""
+import json
+
+import numpy as np
+import pytest
+
+from pneumatic_eval import compare, metrics, run_directory
+from pneumatic_eval.analyze import finite
+
+TOPICS = {'state': '/state', 'pressure_1': '/chamber_1/pressure',
+          'pressure_2': '/chamber_2/pressure', 'command': '/valve/command',
+          'reference': '/reference'}
+
+
+def report(duration_s=5.0, commands=True, missing=(), warnings=()):
+    """An evaluator report of a trial of the paper's sine at 1 kHz, tracked to 1 mm."""
+    t = np.arange(int(duration_s * 1000)) * 1e-3
+    stamps = (t * 1e9).astype(np.int64) + 10**18
+    y_d = 0.25 + 0.15 * np.sin(2 * np.pi * t)
+    voltage = np.full(t.size, 1.0) if commands else np.full(t.size, np.nan)
+    m = metrics.trial_metrics(stamps, y_d + 1e-3, y_d, voltage, 1e-7, 10.0)
+    result = {'metrics': finite(m.as_dict()), 'topics': dict(TOPICS)}
+    if missing or warnings:
+        result.update(missing_topics=list(missing), warnings=list(warnings))
+    return result
+
+
+class FakeTrials:
+    """run_trial's stand-in: writes DIR/<c>/logs/<c>_node.log and DIR/<c>/bag/report.json
+    (refusing an existing bag, as the evaluator does); ``fail`` names a controller whose
+    trial fails after its logs are written."""
+
+    def __init__(self, reports=None, fail=None, tag='run'):
+        self.reports, self.fail, self.tag, self.ran = reports or {}, fail, tag, []
+
+    def __call__(self, controller, out_dir, duration, mode, env, timeout, plant_kind='sim',
+                 priority=0):
+        run = out_dir / controller
+        (run / 'logs').mkdir(parents=True, exist_ok=True)
+        (run / 'logs' / f'{controller}_node.log').write_text(f'{self.tag}\n')
+        self.ran.append(controller)
+        if controller == self.fail:
+            raise compare.RunError(f'{controller}: {controller}_node exited with code 1')
+        bag = run / 'bag'
+        bag.mkdir()          # raises if the bag exists: the evaluator refuses it too
+        value = self.reports.get(controller) or report()
+        (bag / 'report.json').write_text(json.dumps(value))
+        return value
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    written = []
+    monkeypatch.setattr(compare, 'write_figures',
+                        lambda out, controllers: written.append(list(controllers)) or 0)
+    return written
+
+
+def run(monkeypatch, out, *args, trials=None):
+    trials = trials or FakeTrials()
+    monkeypatch.setattr(compare, 'run_trial', trials)
+    return compare.main(['--out', str(out), *args])
+
+
+def test_a_new_directory_is_made_and_marked(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'a' / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,smc') == 0
+    assert (out / run_directory.MARKER).is_file()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert list(summary['controllers']) == ['pid', 'smc']
+    assert summary['warnings'] == []
+    assert figures == [['pid', 'smc']]
+
+
+def test_a_users_directory_is_refused_untouched_without_force(monkeypatch, tmp_path, figures,
+                                                              capsys):
+    out = tmp_path / 'mine'
+    (out / 'smc').mkdir(parents=True)
+    (out / 'summary.json').write_text('my notes\n')
+    (out / 'smc' / 'data.csv').write_text('1,2\n')
+    trials = FakeTrials()
+    assert run(monkeypatch, out, '--controllers', 'smc', trials=trials) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'not made by compare' in err and '--force' in err
+    assert trials.ran == [] and figures == []
+    assert (out / 'summary.json').read_text() == 'my notes\n'
+    assert sorted(p.name for p in out.rglob('*')) == ['data.csv', 'smc', 'summary.json']
+
+
+def test_force_writes_into_a_users_directory_without_taking_it(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'mine'
+    out.mkdir()
+    (out / 'notes.txt').write_text('keep\n')
+    assert run(monkeypatch, out, '--controllers', 'fl', '--force') == 0
+    assert (out / 'notes.txt').read_text() == 'keep\n'
+    assert (out / 'fl' / 'bag' / 'report.json').is_file()
+    assert not (out / run_directory.MARKER).exists()
+
+
+def test_an_empty_directory_or_a_file_as_out(monkeypatch, tmp_path, figures, capsys):
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    assert run(monkeypatch, empty, '--controllers', 'pid') == 0
+    assert (empty / run_directory.MARKER).is_file()
+    afile = tmp_path / 'file'
+    afile.write_text('x')
+    assert run(monkeypatch, afile, '--controllers', 'pid') == 2
+    assert 'not a directory' in capsys.readouterr().err
+    assert afile.read_text() == 'x'
+
+
+def test_a_rerun_replaces_only_the_runs_it_makes(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    pid_files = {p: p.read_bytes() for p in (out / 'pid').rglob('*') if p.is_file()}
+    assert run(monkeypatch, out, '--controllers', 'fl', trials=FakeTrials(tag='second')) == 0
+    assert {p: p.read_bytes() for p in (out / 'pid').rglob('*') if p.is_file()} == pid_files
+    assert (out / 'fl' / 'logs' / 'fl_node.log').read_text() == 'second\n'
+    assert sorted(p.name for p in out.iterdir()) == [
+        run_directory.MARKER, 'fl', 'pid', 'summary.json']
+    assert list(json.loads((out / 'summary.json').read_text())['controllers']) == ['fl']
+
+
+def test_a_failed_rerun_destroys_nothing(monkeypatch, tmp_path, figures, capsys):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    before = {p: p.read_bytes() for p in out.rglob('*') if p.is_file()}
+    capsys.readouterr()
+    # pid completes again, then fl fails: the earlier pid and fl runs come back whole
+    trials = FakeTrials(fail='fl', tag='second')
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=trials) == 1
+    assert trials.ran == ['pid', 'fl']
+    err = capsys.readouterr().err
+    assert 'fl_node exited with code 1' in err and f'kept in {out / "fl"}' in err
+    after = {p: p.read_bytes() for p in out.rglob('*') if p.is_file()
+             if not p.relative_to(out).parts[0].endswith(run_directory.INCOMPLETE)}
+    assert after == before
+    assert (out / 'fl.incomplete' / 'logs' / 'fl_node.log').read_text() == 'second\n'
+    assert (out / 'pid.incomplete' / 'bag' / 'report.json').is_file()
+
+
+def test_a_killed_compare_leaves_the_last_complete_run(tmp_path):
+    out = tmp_path / 'run'
+    run_directory.claim(out)
+    (out / 'smc.previous').mkdir()
+    (out / 'smc.previous' / 'good').write_text('complete run\n')
+    (out / 'smc').mkdir()
+    (out / 'smc' / 'partial').write_text('killed attempt\n')
+    replacements = run_directory.Replacements(out)
+    assert not replacements.begin('smc').exists()
+    assert (out / 'smc.incomplete' / 'partial').is_file()
+    assert replacements.abort() == [f'the earlier smc run is kept in {out / "smc"}']
+    assert (out / 'smc' / 'good').read_text() == 'complete run\n'
+    replacements.begin('smc')
+    (out / 'smc').mkdir()
+    replacements.commit()
+    assert sorted(p.name for p in out.iterdir()) == [
+        run_directory.MARKER, 'smc', 'smc.incomplete']
+
+
+def test_a_trial_shorter_than_the_steady_state_window(monkeypatch, tmp_path, figures, capsys):
+    out = tmp_path / 'short'
+    short = report(duration_s=0.5)
+    assert short['metrics']['steady_max_abs_error_m'] is None
+    trials = FakeTrials(reports={'pid': short, 'smc': short})
+    assert run(monkeypatch, out, '--controllers', 'pid,smc', '--duration', '0.5',
+               trials=trials) == 0
+    table = capsys.readouterr().out
+    assert 'n/a [1]' in table and 'n/a [2]' in table
+    assert '[1] pid: n/a: no error sample from 1 s on' in table
+    entry = json.loads((out / 'summary.json').read_text())['controllers']['pid']
+    assert entry['steady_max_abs_error_m'] is None
+    assert entry['unavailable'] == {
+        'steady_max_abs_error_m': 'no error sample from 1 s on, where the steady state '
+                                  'starts (the trial is shorter)'}
+    assert entry['I_eu'] == pytest.approx(short['metrics']['I_eu'])
+    assert entry['incomplete'] is None
+
+
+@pytest.mark.parametrize('missing', [['command'], []])
+def test_a_trial_without_commands_is_reported_loudly(monkeypatch, tmp_path, figures, capsys,
+                                                     missing):
+    out = tmp_path / 'run'
+    warnings = ['0 of 5000 samples answered by a command'] if missing else []
+    bad = report(commands=False, missing=missing, warnings=warnings)
+    assert bad['metrics']['I_eu'] is None
+    trials = FakeTrials(reports={'fl': bad})
+    assert run(monkeypatch, out, '--controllers', 'pid,fl,smc', trials=trials) == \
+        compare.EXIT_INCOMPLETE
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    fl_row = next(line for line in lines if line.startswith('fl '))
+    assert fl_row.count('n/a [1]') == 2 and '[1] fl: n/a:' in captured.out
+    assert 'ranking by I(e,u): ' in captured.out and 'not ranked: fl' in captured.out
+    summary = json.loads((out / 'summary.json').read_text())
+    entry = summary['controllers']['fl']
+    assert entry['missing_topics'] == missing
+    if missing:
+        text = 'the fl trial is incomplete: /valve/command missing; its I(e,u) is not reported'
+        assert entry['unavailable']['I_eu'] == \
+            "/valve/command missing (the evaluator's warnings say why)"
+        assert summary['warnings'] == [text, f'fl: {warnings[0]}']
+    else:
+        text = 'the fl trial has no I(e,u): no command answered any sample'
+        assert summary['warnings'] == [text]
+    assert entry['incomplete'] == text
+    assert f'compare: WARNING: {text}' in captured.err
+    assert f'exit {compare.EXIT_INCOMPLETE}' in captured.err
+    assert figures == [['pid', 'smc']]          # an incomplete bag may lack a topic
+    assert 'no figures of the incomplete trial(s) fl' in captured.err
+
+
+def test_every_figure_missing_is_explained():
+    m = finite(metrics.trial_metrics(np.array([1], dtype=np.int64), [0.1], [np.nan], [np.nan],
+                                     1e-7, 10.0).as_dict())
+    reasons = compare.unavailable(m)
+    assert set(reasons) == set(compare.FIGURES)
+    assert set(reasons.values()) == {'1 state sample(s): too few for a figure'}
+    summary = {'paper': {'pid': compare.paper.REPORTED['pid']},
+               'controllers': {'pid': compare.summary_entry({'metrics': m}, 'pid', 'lockstep')}}
+    table = compare.format_table(summary)
+    assert table.count('n/a [1]') == 4 and 'ranking by I(e,u): none' in table
+
+
+def test_a_missing_pressure_topic_is_named_as_the_reason():
+    full = report()
+    full['metrics']['I_eu'] = None              # the evaluator withholds the index
+    entry = compare.summary_entry(dict(full, missing_topics=['pressure_2'], warnings=[]),
+                                  'smc', 'lockstep')
+    assert entry['unavailable'] == {
+        'I_eu': "/chamber_2/pressure missing (the evaluator's warnings say why)"}
+    assert entry['incomplete'] == ('the smc trial is incomplete: /chamber_2/pressure missing; '
+                                   'its I(e,u) is not reported')
+    assert entry['rms_error_m'] == pytest.approx(1e-3)
