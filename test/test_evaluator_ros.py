@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pneumatic_eval import bag_reader
@@ -265,9 +265,11 @@ def _publish(publishers, first, last):
 
 
 def _recorded(ros, diagnostics, count):
-    """Wait until the evaluator reports ``count`` commands recorded."""
-    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /valve/command')
-                          == str(count), timeout=30), diagnostics.latest
+    """Wait until the evaluator reports ``count`` states and commands recorded (the two
+    streams come from two writers: one may arrive later than the other)."""
+    assert ros.spin_until(lambda: all(
+        diagnostics.value('evaluator_node', f'recorded {topic}') == str(count)
+        for topic in ('/state', '/valve/command')), timeout=30), diagnostics.latest
 
 
 def _matched(ros, publishers):
@@ -309,8 +311,131 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
     assert evaluator.wait(timeout=30) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['end_reason'] == 'duration reached'
+    # In realtime the duration counts from the first sample at which the commands and the
+    # reference are in (here the reference, received after some of the samples, arrives
+    # in the first 150 ms): the trial ends 200 ms after that, before the last sample sent.
     stamps = bag_reader.read_bag(bag).trial.state.stamp_ns
-    assert stamps[0] == 0 and stamps[-1] >= 200_000_000 and stamps.size < 300
+    assert stamps[0] == 0 and 200_000_000 <= stamps[-1] <= 350_000_000
+
+
+def test_in_realtime_the_duration_counts_from_the_first_command(ros, launch, tmp_path):
+    """A recorder started beside a running loop may be matched by the controller's writer
+    seconds after the plant's (issue 10, item 1: a restarted recorder recorded 0 commands
+    in 5 of 7 tries, its trial over before the first came). The duration of sample time
+    then counts from the first sample at which commands (and the reference) have arrived,
+    so the trial holds ``duration`` s of answered samples (here 0.5 s, the commands 0.3 s
+    late; before, the trial ended at 0.5 s with 0.2 s answered)."""
+    bag = tmp_path / 'late_commands'
+    diagnostics = Diagnostics(ros)
+    publishers = _sample_publishers(ros)
+    state_pub, command_pub, reference_pub = publishers
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'duration:=0.5', '-p', 'metrics_period:=0.1')
+    assert _matched(ros, publishers), evaluator.output()
+    silent = ros.node.create_publisher(JointState, 'unused_commands',
+                                       interfaces.sample_publisher_qos())
+    _publish((state_pub, silent, reference_pub), 0, 300)     # no command yet: 300 ms
+    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /state')
+                          == '300', timeout=30), diagnostics.latest
+    assert evaluator.poll() is None          # 300 ms of samples, none answered: not yet
+    _publish(publishers, 300, 1100)          # answered from 300 ms on: it ends at ~800 ms
+    assert evaluator.wait(timeout=30) == 0, evaluator.output()
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['end_reason'] == 'duration reached'
+    assert 'command' not in report['missing_topics']
+    recorded = bag_reader.read_bag(bag).trial
+    assert recorded.command.stamp_ns[0] == 300_000_000
+    assert recorded.state.stamp_ns[-1] >= 800_000_000
+    assert recorded.command.stamp_ns[-1] >= 800_000_000
+
+
+def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, launch,
+                                                                        tmp_path):
+    """State, both pressures and the reference recorded, valve/command never: the report
+    names the missing topic, I(e,u) is null, /diagnostics says ERROR, and the node still
+    exits 0 (compare turns missing_topics into its exit code)."""
+    bag = tmp_path / 'no_commands'
+    diagnostics = Diagnostics(ros)
+    levels = []
+    ros.node.create_subscription(
+        DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+        lambda msg: levels.extend((s.level, s.message) for s in msg.status
+                                  if s.name.startswith('evaluator_node')), 50)
+    state_pub, _, reference_pub = _sample_publishers(ros)
+    qos = interfaces.sample_publisher_qos()
+    pressure_pubs = [ros.node.create_publisher(FluidPressure, topic, qos)
+                     for topic in interfaces.PRESSURE_TOPICS]
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'metrics_period:=0.1')
+    assert _matched(ros, [state_pub, reference_pub, *pressure_pubs]), evaluator.output()
+    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    for k in range(300):
+        point = JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
+                                     effort=[0.0])
+        point.time_from_start.nanosec = k * 1_000_000
+        reference.points.append(point)
+    reference_pub.publish(reference)
+    for k in range(300):
+        state = JointState(name=[interfaces.JOINT_NAME], position=[0.25], velocity=[0.0],
+                           effort=[0.0])
+        interfaces.set_stamp(state.header.stamp, k * 1_000_000)
+        state_pub.publish(state)
+        for pub in pressure_pubs:
+            pressure = FluidPressure(fluid_pressure=3.5e5)
+            pressure.header.stamp = state.header.stamp
+            pub.publish(pressure)
+    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /state')
+                          == '300', timeout=30), diagnostics.latest
+    assert diagnostics.value('evaluator_node', 'missing_topics') == 'command'
+    assert diagnostics.value('evaluator_node', 'I(e,u)') == 'None'
+    assert ros.spin_until(lambda: any(level == DiagnosticStatus.ERROR
+                                      and 'missing /valve/command' in message
+                                      for level, message in levels), timeout=10), levels
+    assert evaluator.stop(signal.SIGINT) == 0, evaluator.output()
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['missing_topics'] == ['command']
+    assert len(report['warnings']) == 1 and '/valve/command missing' in report['warnings'][0]
+    assert report['metrics']['I_eu'] is None
+    assert report['metrics']['samples'] == 300 and report['metrics']['unmatched_command'] == 300
+    assert '/valve/command missing' in evaluator.output()
+
+
+def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
+    """SIGKILL leaves the file after its last complete chunk, without summary or
+    metadata.yaml; repair_bag recovers every message of the complete chunks, and rosbags
+    and mcap's reader open the bag again."""
+    bag = tmp_path / 'killed'
+    diagnostics = Diagnostics(ros)
+    publishers = _sample_publishers(ros)
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'metrics_period:=0.1', '-p', 'chunk_size:=65536')
+    assert _matched(ros, publishers), evaluator.output()
+    _publish(publishers, 0, 2000)
+    _recorded(ros, diagnostics, 2000)
+    evaluator.process.kill()
+    evaluator.process.wait()
+    mcap = bag / 'killed_0.mcap'
+    assert not (bag / 'metadata.yaml').exists()
+    with pytest.raises(Exception):
+        with AnyReader([bag]):
+            pass
+    result = subprocess.run([executable('pneumatic_eval', 'repair_bag'), str(bag)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'repaired' in result.stdout and (bag / 'killed_0.mcap.cut').is_file()
+    counts = recorded_counts(bag)
+    # Every message of the cut file's complete chunks is back (what a scan of the cut file
+    # finds), and only the open chunk is lost: at most 64 KiB, ~650 of these messages.
+    cut = bag_reader.read_bag(bag / 'killed_0.mcap.cut')
+    assert cut.truncated
+    assert {t: counts.get(t, 0) for t in cut.message_counts} == cut.message_counts
+    recovered = counts['/state'] + counts['/valve/command']
+    assert 4000 - 700 < recovered < 4000, counts
+    with open(mcap, 'rb') as f:
+        assert make_reader(f, validate_crcs=True).get_summary().statistics.message_count == sum(
+            counts.values())
+    stamps = bag_reader.read_bag(bag).trial.state.stamp_ns
+    assert np.array_equal(stamps, np.arange(stamps.size) * 1_000_000)
 
 
 @pytest.mark.parametrize('override, name', [

@@ -24,6 +24,7 @@ setup(
             'analyze = pneumatic_eval.analyze:main',
             'compare = pneumatic_eval.compare:main',
             'bench = pneumatic_eval.bench:main',
+            'repair_bag = pneumatic_eval.bag_repair:main',
         ],
     },
 )

@@ -18,16 +18,23 @@ evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
 they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the cores).
 
-The trial ends when ``duration`` s of sample time have been recorded (and the pressures and
-commands have caught up, or ``end_timeout`` s of wall time passed), or on SIGINT/SIGTERM:
+The trial ends when ``duration`` s of sample time have been recorded (in realtime counted
+from the first sample at which the commands and the reference have arrived too:
+:meth:`EvaluatorNode._trial_start`) and the pressures and commands have caught up (in
+realtime at most ``end_timeout`` s of wall time later; in lockstep a stream not there by
+then is an error, exit 1), or on SIGINT/SIGTERM:
 the node then writes ``report.json`` (the final metrics, computed from exactly what the bag
 holds) into the bag directory, closes the bag (summary, metadata.yaml) and exits 0.
+
+A trial in which a contract topic is missing (:func:`pneumatic_eval.trial.completeness`:
+fewer than 10 % of the state samples matched) gets no index: ``I_eu`` null and the roles
+in ``missing_topics`` of report.json, the reason in ``warnings``, and an ERROR status on
+/diagnostics while it lasts.
 """
 import bisect
 import datetime
 import json
 import math
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -42,7 +49,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import cdr, diagnostics, interfaces
+from pneumatic_plant import cdr, diagnostics, interfaces, stop_signals
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.node_support import ParameterBinding, run
 from pneumatic_plant.params import ConfigError, check_durations, require
@@ -68,8 +75,14 @@ REPORT_NAME = 'report.json'
 #: middleware stamps a message some time before it can be taken: up to ~0.4 ms measured
 #: here under load.)
 RECEIVE_ORDER_WINDOW_NS = 5_000_000
+#: The streams besides the state that I(e, u) needs; in realtime the trial's duration counts
+#: from the first sample at which each has arrived (the pressures come with the state).
+INDEX_ROLES = ('command', 'reference')
 #: s: the longest take_period accepted (a tenth of what the histories hold at 1 kHz).
 MAX_TAKE_PERIOD = 1.0
+#: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
+#: loses at most this much (1 MiB is about 1.4 s of a 1 kHz trial).
+CHUNK_DURATION = 0.5
 
 
 @dataclass(frozen=True)
@@ -152,7 +165,8 @@ class EvaluatorNode(Node):
                                             'valve.conductance_max':
                                                 repr(self.settings.axis.conductance_max),
                                             'valve.voltage_max':
-                                                repr(self.settings.axis.voltage_max)})
+                                                repr(self.settings.axis.voltage_max)},
+                                        chunk_duration_ns=round(CHUNK_DURATION * 1e9))
         except RecorderError as exc:
             raise ConfigError(f'parameter "output" = {str(output)!r}: {exc}') from None
         self.builder = trial.TrialBuilder()
@@ -176,9 +190,6 @@ class EvaluatorNode(Node):
                           for role, (topic, msg_type, _) in STREAMS.items()}
         self._topics = {role: sub.topic_name for role, sub in self._recorded.items()}
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
-        # Ctrl-C ends the recording as SIGTERM does (rclpy shuts the context down): no
-        # KeyboardInterrupt in the middle of a take or a write.
-        signal.signal(signal.SIGINT, lambda *_: self.context.try_shutdown())
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_time = self.get_clock().ros_time_is_active
         self._sim_now_ns = None         # the last /clock taken (simulated time)
@@ -318,11 +329,30 @@ class EvaluatorNode(Node):
     def _on_state_stamp(self, stamp):
         if self._first_stamp is None:
             self._first_stamp = stamp
-            if self.settings.duration > 0.0:
-                self._end_stamp = stamp + round(self.settings.duration * 1e9)
+        if self._end_stamp is None and self.settings.duration > 0.0:
+            start = self._trial_start(stamp)
+            if start is not None:
+                self._end_stamp = start + round(self.settings.duration * 1e9)
         if self._end_stamp is not None and stamp >= self._end_stamp and self._ending_since is None:
             self._ending_since = time.monotonic()
             self._check_end()
+
+    def _trial_start(self, stamp):
+        """The sample stamp from which ``duration`` counts (ns), or None while it waits.
+
+        Lockstep (use_sim_time): the first sample, so that the trial does not depend on the
+        order in which streams arrive. Realtime: the first sample at which the streams the
+        index needs besides the state (INDEX_ROLES) have been received (a recorder started
+        beside a running loop can be matched by one publisher seconds after another:
+        docs/evaluation.md), or, when one still
+        has not come ``duration`` s after the first sample, that instant: the trial then
+        ends without it and says so (:func:`pneumatic_eval.trial.completeness`)."""
+        if self._sim_time:
+            return self._first_stamp
+        if all(self._last_stamp[role] is not None for role in INDEX_ROLES):
+            return stamp
+        limit = self._first_stamp + round(self.settings.duration * 1e9)
+        return limit if stamp >= limit else None
 
     def _on_housekeeping(self):
         self._sim_time = self.get_clock().ros_time_is_active
@@ -331,14 +361,24 @@ class EvaluatorNode(Node):
     def _check_end(self):
         if self._ending_since is None or self._finished:
             return
+        # Lockstep: a stream with no message yet is waited for too (its messages may only
+        # be behind, never legitimately absent).
+        last = self._last_stamp
         waiting = [role for role in ('pressure_1', 'pressure_2', 'command')
-                   if self._last_stamp[role] is not None
-                   and self._last_stamp[role] < self._end_stamp]
+                   if (last[role] is None and self._sim_time)
+                   or (last[role] is not None and last[role] < self._end_stamp)]
         if not waiting:
             self._finish('duration reached')
         elif time.monotonic() - self._ending_since > self.settings.end_timeout:
-            self.get_logger().warn(f'{", ".join(waiting)} did not reach the end of the trial '
-                                   f'within {self.settings.end_timeout:g} s')
+            late = (f'{", ".join(waiting)} did not reach the end of the trial '
+                    f'within {self.settings.end_timeout:g} s')
+            if self._sim_time:
+                # Lockstep: a wall-clock limit may stop the trial, never shorten it.
+                self.get_logger().error(f'{late} (lockstep): the trial is incomplete')
+                self.exit_code = 1
+                self._finish('incomplete: end_timeout')
+                return
+            self.get_logger().warn(late)
             self._finish('duration reached')
 
     def _finish(self, reason):
@@ -348,7 +388,11 @@ class EvaluatorNode(Node):
         self._finished = True
         self.end_reason = reason
         self.get_logger().info(f'{reason}: closing the bag')
-        self.context.try_shutdown()
+        request = stop_signals.stop_request()
+        if request is not None:
+            request.request()           # run() ends the spin and calls shutdown()
+        else:
+            self.context.try_shutdown()
 
     # -- metrics ---------------------------------------------------------------------
     def evaluate(self):
@@ -368,12 +412,15 @@ class EvaluatorNode(Node):
         evaluation = self.evaluate()
         spent = time.perf_counter() - started
         self._next_evaluation = now + spent / self.settings.metrics_cpu_share
-        self._publish_metrics(evaluation.metrics)
+        self._publish_metrics(evaluation.metrics, self.completeness(evaluation))
 
-    def _publish_metrics(self, m):
+    def _publish_metrics(self, m, complete=None, final=False):
+        """/diagnostics status of the trial so far: ERROR, with the reason, while a contract
+        topic is missing (trial.completeness), and I(e,u) then not given."""
         if not self.context.ok():
             return
-        values = {'I(e,u)': m.I_eu, 'rms_error_m': m.rms_error_m,
+        missing = complete.missing if complete is not None else []
+        values = {'I(e,u)': None if missing else m.I_eu, 'rms_error_m': m.rms_error_m,
                   'max_abs_error_m': m.max_abs_error_m,
                   'steady_max_abs_error_m': m.steady_max_abs_error_m,
                   'rms_voltage_v': m.rms_voltage_v, 'samples': m.samples,
@@ -383,23 +430,43 @@ class EvaluatorNode(Node):
                   'recorded_messages': self.recorder.message_count,
                   'undecodable_messages': self.undecodable, 'bag': str(self.recorder.directory)}
         values.update({f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())})
+        values['missing_topics'] = ', '.join(missing)
+        if complete is not None and complete.warnings:
+            values['warnings'] = '; '.join(complete.warnings)
         problems = m.non_finite_position or m.non_finite_voltage or self.undecodable
+        if missing:
+            level = diagnostics.ERROR
+            message = ('missing ' + ', '.join(self._topics[role] for role in missing)
+                       + ': no index')
+        elif problems:
+            level, message = diagnostics.WARN, 'NaN/inf or undecodable samples'
+        else:
+            level, message = diagnostics.OK, 'finished' if final else 'recording'
         try:
             self.diag_pub.publish(diagnostics.array(
                 self.get_clock().now().to_msg(),
-                diagnostics.status(f'{self.get_name()}: metrics',
-                                   diagnostics.WARN if problems else diagnostics.OK,
-                                   'NaN/inf or undecodable samples' if problems else 'recording',
-                                   values)))
+                diagnostics.status(f'{self.get_name()}: metrics', level, message, values)))
         except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
             pass
 
+    def completeness(self, evaluation):
+        """The contract topics the trial lacks (:func:`pneumatic_eval.trial.completeness`)."""
+        return trial.completeness(self.builder.trial(), evaluation, self._topics)
+
     def report(self, evaluation):
-        """The final report: metrics, counts and settings (written as report.json)."""
+        """The final report: metrics, counts and settings (written as report.json).
+
+        A trial missing a contract topic gets ``I_eu`` null: no index over it."""
+        complete = self.completeness(evaluation)
+        metrics = evaluation.metrics.as_dict()
+        if complete.missing:
+            metrics['I_eu'] = None
         return {
             'bag': str(self.recorder.directory),
             'end_reason': self.end_reason,
-            'metrics': evaluation.metrics.as_dict(),
+            'missing_topics': complete.missing,
+            'warnings': complete.warnings,
+            'metrics': metrics,
             'recorded_messages': self.recorder.counts(),
             'duplicate_samples': evaluation.duplicate_samples,
             'undecodable_messages': self.undecodable,
@@ -415,7 +482,6 @@ class EvaluatorNode(Node):
         if self._closed:
             return
         self._closed = True
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
         level, summary = 'info', None
         try:
             try:
@@ -427,15 +493,19 @@ class EvaluatorNode(Node):
             for sub in self._recorded.values():
                 sub.destroy()
             evaluation = self.evaluate()
-            self._publish_metrics(evaluation.metrics)
+            complete = self.completeness(evaluation)
+            self._publish_metrics(evaluation.metrics, complete, final=True)
             path = self.recorder.directory / REPORT_NAME
             text = json.dumps(_finite(self.report(evaluation)), indent=2) + '\n'
             path.with_suffix('.tmp').write_text(text)
             path.with_suffix('.tmp').replace(path)
             m = evaluation.metrics
+            index = 'not reported' if complete.missing else f'{m.I_eu:.6g}'
             summary = (f'{self.recorder.message_count} messages in {self.recorder.directory}; '
-                       f'I(e,u) = {m.I_eu:.6g}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
+                       f'I(e,u) = {index}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
                        f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+            for warning in complete.warnings:
+                self._say('error' if complete.missing else 'warn', warning)
         except OSError as exc:
             self.exit_code = 1
             level, summary = 'error', f'cannot write {REPORT_NAME}: {exc.strerror}'
@@ -445,7 +515,14 @@ class EvaluatorNode(Node):
 
     def _say(self, level, text):
         if self.context.ok():
-            getattr(self.get_logger(), level)(text)
+            # One call site per severity: rclpy refuses two severities from one line.
+            logger = self.get_logger()
+            if level == 'error':
+                logger.error(text)
+            elif level == 'warn':
+                logger.warn(text)
+            else:
+                logger.info(text)
         else:       # after Ctrl-C the ROS logger can no longer publish
             print(f'[{level.upper()}] [{self.get_name()}]: {text}', flush=True)
 

@@ -145,10 +145,13 @@ class BagRecorder:
     :param compression: 'zstd', 'lz4' or 'none' (chunk compression).
     :param chunk_size: uncompressed bytes of messages after which a chunk is written.
     :param custom_data: {str: str} stored in metadata.yaml's ``custom_data``.
+    :param chunk_duration_ns: log time after which a smaller chunk is written too (None:
+        by size only); what a killed recorder loses is at most one chunk.
     :raises RecorderError: when the directory cannot be created or is not empty.
     """
 
-    def __init__(self, directory, compression='zstd', chunk_size=1 << 20, custom_data=None):
+    def __init__(self, directory, compression='zstd', chunk_size=1 << 20, custom_data=None,
+                 chunk_duration_ns=None):
         if compression not in COMPRESSIONS:
             raise RecorderError(f'compression "{compression}" is not one of '
                                 f'{", ".join(COMPRESSIONS)}')
@@ -167,7 +170,7 @@ class BagRecorder:
         self.compression = compression
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self._writer = McapWriter(self._file, compression=COMPRESSIONS[compression],
-                                  chunk_size=int(chunk_size))
+                                  chunk_size=int(chunk_size), chunk_duration=chunk_duration_ns)
         self._writer.start(profile='ros2', library=LIBRARY)
         self._schemas = {}
         self._topics = {}

@@ -62,13 +62,16 @@ class McapWriter:
 
     :param compression: 'zstd', 'lz4' or '' (none), for every chunk.
     :param chunk_size: uncompressed bytes after which the open chunk is written out.
+    :param chunk_duration: ns of log time after which the open chunk is written out even
+        if smaller (None: size only). It bounds what a killed writer loses in time.
     """
 
-    def __init__(self, stream, compression='zstd', chunk_size=1 << 20):
+    def __init__(self, stream, compression='zstd', chunk_size=1 << 20, chunk_duration=None):
         self._stream = stream
         self._compression = compression
         self._compress = _compressor(compression)
         self._chunk_size = int(chunk_size)
+        self._chunk_duration = None if chunk_duration is None else int(chunk_duration)
         self._offset = 0                      # bytes written so far
         self._schemas, self._channels = [], []
         self._chunk = bytearray()
@@ -126,7 +129,9 @@ class McapWriter:
             self._chunk_start = log_time
         if self._chunk_end is None or log_time > self._chunk_end:
             self._chunk_end = log_time
-        if len(self._chunk) >= self._chunk_size:
+        if len(self._chunk) >= self._chunk_size or (
+                self._chunk_duration is not None
+                and self._chunk_end - self._chunk_start >= self._chunk_duration):
             self.flush_chunk()
 
     def flush_chunk(self):

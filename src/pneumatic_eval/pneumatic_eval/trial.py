@@ -211,6 +211,71 @@ def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STE
         running_index=running, duplicate_samples=duplicates)
 
 
+#: The contract topics a trial needs, by role (the evaluator's and bag reader's names).
+CONTRACT_ROLES = ('state', 'pressure_1', 'pressure_2', 'command', 'reference')
+#: A stream that matches fewer than this share of the state samples (pressures and command:
+#: a message with the sample's stamp; reference: a desired position at the stamp) is
+#: *missing*: no index is reported over the trial.
+MISSING_SHARE = 0.1
+#: A stream below this share (but not missing) is named in the warnings.
+INCOMPLETE_SHARE = 0.9
+
+
+@dataclass(frozen=True)
+class Completeness:
+    """Which contract topics a trial lacks.
+
+    ``missing``: roles (CONTRACT_ROLES order) that are absent or match fewer than
+    MISSING_SHARE of the state samples (``state`` itself: fewer than 2 samples);
+    ``warnings``: one line per missing or incomplete (below INCOMPLETE_SHARE) role;
+    ``shares``: role -> share of the state samples it matches (state: 1.0 or 0.0).
+    """
+
+    missing: list
+    warnings: list
+    shares: dict
+
+
+def completeness(trial, evaluation, topics=None):
+    """:class:`Completeness` of ``trial`` as ``evaluation`` (:func:`evaluate`) saw it.
+
+    :param topics: role -> topic name, for the warnings' text (default: the role).
+    """
+    topics = topics or {}
+
+    def name(role):
+        return topics.get(role, role)
+
+    samples = evaluation.stamp_ns.size
+    missing, warnings, shares = [], [], {}
+    if samples < 2:
+        shares['state'] = 0.0
+        missing.append('state')
+        warnings.append(f'{name("state")}: {samples} samples recorded: no trial to evaluate')
+    else:
+        shares['state'] = 1.0
+    sources = {'pressure_1': trial.pressure_1.stamp_ns, 'pressure_2': trial.pressure_2.stamp_ns,
+               'command': trial.command.stamp_ns}
+    for role in CONTRACT_ROLES[1:]:
+        if role == 'reference':
+            hits = int(np.isfinite(evaluation.y_d).sum())
+            what = 'covered by the reference'
+        else:
+            hits = int(np.isin(evaluation.stamp_ns, sources[role]).sum())
+            what = 'with a message of their stamp'
+        share = hits / samples if samples else 0.0
+        shares[role] = share
+        if samples < 2:
+            continue
+        if share < MISSING_SHARE:
+            missing.append(role)
+            warnings.append(f'{name(role)} missing: {hits} of {samples} samples {what} '
+                            f'(fewer than {MISSING_SHARE:.0%}): no index reported')
+        elif share < INCOMPLETE_SHARE:
+            warnings.append(f'{name(role)} incomplete: {hits} of {samples} samples {what}')
+    return Completeness(missing, warnings, shares)
+
+
 class _Column:
     """A growing column of numbers, appended in blocks, read as one numpy array."""
 

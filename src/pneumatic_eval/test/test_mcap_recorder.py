@@ -199,3 +199,22 @@ def test_recorder_refuses_what_it_cannot_do(tmp_path):
             recorder.add_topic('/state', 'sensor_msgs/msg/FluidPressure')
         with pytest.raises(RecorderError, match='no message definition'):
             recorder.add_topic('/x', 'no_such_pkg/msg/Thing')
+
+
+def test_a_chunk_is_written_after_chunk_duration_of_log_time(tmp_path):
+    """With a time limit a chunk ends after that much log time though far below its size,
+    so a killed recorder loses at most that span; without, one chunk holds it all."""
+    data = serialize_message(joint_state(1))
+    spans = {}
+    for name, duration in (('timed', 100_000_000), ('sized', None)):
+        with BagRecorder(tmp_path / name, chunk_duration_ns=duration) as recorder:
+            channel = recorder.add_topic('/state', 'sensor_msgs/msg/JointState')
+            for k in range(1000):                      # 1 s at 1 kHz, ~100 kB
+                recorder.write(channel, data, k * 1_000_000)
+        with open(tmp_path / name / f'{name}_0.mcap', 'rb') as f:
+            summary = make_reader(f, validate_crcs=True).get_summary()
+        spans[name] = [(c.message_start_time, c.message_end_time)
+                       for c in summary.chunk_indexes]
+    assert len(spans['sized']) == 1
+    assert len(spans['timed']) == 10
+    assert all(end - start == 100_000_000 for start, end in spans['timed'][:-1])
