@@ -67,8 +67,11 @@ class LoopRecorder:
                 FluidPressure, topic, lambda msg, store=store: store.__setitem__(
                     interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure), qos)
               for topic, store in zip(interfaces.PRESSURE_TOPICS, self.pressures)),
+            # As deep as the sample topics: with the contract's depth 10 a recorder 0.5 s
+            # behind lost reference messages, and the error was then taken against a
+            # reference interpolated across the gap (62 mm "max |e|" under load).
             node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                     self._on_reference, interfaces.reference_qos()),
+                                     self._on_reference, qos),
             node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
                                      self._on_diagnostics, 10),
         ]
@@ -107,8 +110,11 @@ class LoopRecorder:
         self.node.destroy_node()
 
 
-def run_lockstep(ros, launch, law, duration):
-    """One lockstep trial of ``duration`` s; returns (recorder, [commands of stamps 0, 1 ms, ...])."""
+def run_lockstep(ros, launch, law, duration, behind=False):
+    """One lockstep trial of ``duration`` s; returns (recorder, [commands of stamps 0, 1 ms, ...]).
+
+    ``behind``: the recorder takes no message until the plant has finished (a recorder
+    that falls behind on a loaded machine, at its worst)."""
     recorder = LoopRecorder(ros)
     node = recorder.node
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
@@ -122,6 +128,8 @@ def run_lockstep(ros, launch, law, duration):
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
                    '-p', 'lockstep_subscribers:=2', '-p', f'duration:={duration}')
     steps = round(duration * 1000)
+    if behind:
+        assert plant.wait(30 + 20 * duration) == 0, plant.output()
     done = recorder.spin_until(lambda: len(recorder.commands) >= steps
                           and len(recorder.positions) >= steps
                           and plant.process.poll() is not None, timeout=30 + 20 * duration)
@@ -170,6 +178,15 @@ def test_each_controller_tracks_the_paper_sine_in_lockstep(ros, launch, law):
     # The node adds nothing to the law: the commands are those of the ROS-free loop.
     assert commands == offline_commands(law, duration)
     assert counters.get('invalid_samples') == '0'
+
+
+def test_a_recorder_that_falls_behind_still_gets_the_whole_reference(ros, launch):
+    recorder, commands = run_lockstep(ros, launch, 'fl_node', 2.0, behind=True)
+    stamps = np.array(recorder.reference.stamps())
+    assert stamps[0] == 0 and stamps[-1] >= len(commands) * MS
+    assert (np.diff(stamps) == MS).all(), 'the recorded reference has gaps'
+    peak, _ = steady_state_error(recorder, len(commands))
+    assert peak < PAPER_MAX_ERROR['fl_node']
 
 
 def test_two_lockstep_runs_give_identical_command_sequences(ros, launch):
@@ -341,12 +358,51 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     assert 'reference message rejected' in controller.output()
 
 
+@pytest.mark.parametrize('known_by', ['clock_publisher', 'use_sim_time'])
+def test_in_lockstep_the_stale_timeout_never_answers_with_0_v(ros, launch, known_by):
+    """A lockstep plant that is slow (here: silent for 20 stale timeouts) gets no 0 V
+    the law did not compute: in lockstep no wall-clock timeout acts (docs/controllers.md).
+    The controller knows lockstep from a /clock publisher, or from use_sim_time."""
+    plant = ScriptedPlant(ros)
+    args = ['-p', 'controller.stale_timeout:=0.05']
+    if known_by == 'use_sim_time':
+        args += ['-p', 'use_sim_time:=true']
+    else:
+        ros.node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
+                                  interfaces.clock_publisher_qos())
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args', *args)
+    reports = []
+    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+        reports.append({kv.key: kv.value for kv in s.values}) for s in msg.status
+        if s.name == 'pid_node: control'], 10)
+    assert ros.spin_until(plant.matched, timeout=60), controller.output()
+    profile = Sine(0.15, 1.0, 0.25)
+    sample = (0.2, 0.0, 3.5e5, 3.5e5)
+    law = pid.from_parameters(load_parameters('pid_node'))
+    expected = (0, law.update(sample, profile.evaluate(0.0), 0.0)[0])
+    assert expected[1] != 0.0
+    for _ in range(20):            # re-sent until answered, as the lockstep plant does
+        plant.publish_reference(profile, 100)
+        for part in ('state', 'p1', 'p2'):
+            plant.publish(0, part, sample)
+        if ros.spin_until(lambda: plant.commands, timeout=0.5):
+            break
+    # Two reports later (1 s each) the node has waited 20 x stale_timeout at least.
+    seen = len(reports)
+    assert ros.spin_until(lambda: len(reports) >= seen + 2, timeout=30), controller.output()
+    assert plant.commands and set(plant.commands) == {expected}, plant.commands
+    assert reports[-1]['stale_events'] == '0'
+    assert 'no sample for' not in controller.output()
+
+
 def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, launch):
     """Stamps jumping back (a lockstep plant restarted), seen first on a pressure: the law's
     memory and the old run's reference points are dropped, so the new run's first sample is
-    answered as a fresh law answers it."""
+    answered as a fresh law answers it. The controller runs as in lockstep
+    (use_sim_time): this process, slow on a loaded machine, is not a dead sensor stream."""
     plant = ScriptedPlant(ros)
-    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args')
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args',
+                        '-p', 'use_sim_time:=true')
     assert ros.spin_until(plant.matched, timeout=60), controller.output()
     profile = Sine(0.15, 1.0, 0.25)
     sample = (0.24, 0.0, 3.5e5, 3.5e5)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
@@ -28,20 +28,33 @@ def scripted_voltage(k):
     return 3.0 + 0.5 * (k % 7)
 
 
-class SampleCollector:
-    """Collects state and pressure messages by stamp and answers each new sample."""
+MS = 1_000_000
 
-    def __init__(self, ros, answer=None):
+
+class SampleCollector:
+    """Collects state and pressure messages by stamp and answers each new sample.
+
+    ``answer_latest``: answer from a best-effort, depth-1 subscription (the newest sample
+    when this process runs), not from the recording one, which a loaded machine can leave
+    seconds behind (a realtime plant drops a command that comes too late,
+    docs/interfaces.md). ``latest_stamp`` and ``latest_state`` (y, dy) are then those of
+    the newest sample seen.
+    """
+
+    def __init__(self, ros, answer=None, answer_latest=False):
         self.states, self.pressures = {}, [{}, {}]
         self.diagnostics = []
         self.answer = answer
         self.sent = 0
+        self.latest_stamp = self.latest_state = None
+        self._answer_latest = answer_latest
         node = ros.node
         self.command_pub = node.create_publisher(
             JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
         node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
                                  interfaces.recorder_subscriber_qos())
-        for i, topic in enumerate(interfaces.PRESSURE_TOPICS):
+        # Answering the newest sample, the pressures are not recorded (a third of the load).
+        for i, topic in enumerate(() if answer_latest else interfaces.PRESSURE_TOPICS):
             node.create_subscription(
                 FluidPressure, topic,
                 lambda msg, i=i: self.pressures[i].__setitem__(
@@ -49,11 +62,26 @@ class SampleCollector:
                 interfaces.recorder_subscriber_qos())
         node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
                                  self.diagnostics.append, 10)
+        if answer_latest:
+            node.create_subscription(
+                JointState, interfaces.STATE_TOPIC, self._on_latest,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._answered = set()
 
     def _on_state(self, msg):
         stamp = interfaces.stamp_to_ns(msg.header.stamp)
-        first = stamp not in self.states
         self.states[stamp] = (msg.position[0], msg.velocity[0], msg.effort[0])
+        if not self._answer_latest:
+            self._maybe_answer(stamp)
+
+    def _on_latest(self, msg):
+        self.latest_stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        self.latest_state = (msg.position[0], msg.velocity[0])
+        self._maybe_answer(self.latest_stamp)
+
+    def _maybe_answer(self, stamp):
+        first = stamp not in self._answered
+        self._answered.add(stamp)
         # Answer only once the plant subscribes to our commands (a command sent before
         # discovery completes is lost); ``sent`` numbers the commands the plant can see.
         if first and self.answer is not None and self.command_pub.get_subscription_count():
@@ -99,10 +127,14 @@ def test_lockstep_states_equal_the_offline_core_sample_for_sample(ros, launch):
 
 
 def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
+    # With a 5 s command timeout every command of this process counts, however loaded the
+    # machine (a command taken later than command_timeout after its sample is dropped: the
+    # next test; 0.5 s was exceeded at a load average of 30).
     plan = [5.0] * 150 + [float('nan')] * 5 + [25.0, -30.0] * 4 + [2.0] * 50  # then silence
+    period = MS
     collector = SampleCollector(
-        ros, answer=lambda k, stamp: plan[k] if k < len(plan) else None)
-    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'command_timeout:=0.2',
+        ros, answer=lambda k, stamp: plan[k] if k < len(plan) else None, answer_latest=True)
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'command_timeout:=5.0',
                    '-p', 'diagnostics_period:=0.1')
 
     def counters():
@@ -111,22 +143,23 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
             int(values['commands_received']) >= len(plan)
         return values if done else None
 
-    assert ros.spin_until(lambda: counters() is not None, timeout=30), \
+    assert ros.spin_until(lambda: counters() is not None, timeout=60), \
         ({k: v for k, v in (collector.plant_values() or {}).items() if k.startswith("command")},
          collector.sent, plant.output())
     values = counters()
     assert int(values['commands_received']) == len(plan)
+    assert (values['unmatched_commands'], values['stale_commands']) == ('0', '0'), values
     assert int(values['commands_nonfinite']) == 5
     assert int(values['commands_clamped']) == 8
     assert int(values['command_timeouts']) == 1
 
     # Every period is either published or counted as missed, on the 1 ms grid.
     stamps = sorted(collector.states)
-    assert all((b - a) % 1_000_000 == 0 for a, b in zip(stamps, stamps[1:]))
+    assert all((b - a) % period == 0 for a, b in zip(stamps, stamps[1:]))
     published, missed = int(values['samples_published']), int(values['missed_periods'])
     assert published + missed == int(values['sample_index']) + 1
     seen = [s for s in stamps if s <= float(values['sample_time_s']) * 1e9 + 1]
-    gaps = sum((b - a) // 1_000_000 - 1 for a, b in zip(seen, seen[1:]))
+    gaps = sum((b - a) // period - 1 for a, b in zip(seen, seen[1:]))
     assert gaps <= missed
     assert float(values['rate_hz']) == 1000.0
 
@@ -138,9 +171,8 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
     future = client.call_async(Trigger.Request())
     assert ros.spin_until(future.done, timeout=10) and future.result().success
     at_rest = (params.initial_position, params.initial_velocity)
-    # Samples published before the reset may still be queued: wait for the new ones.
-    assert ros.spin_until(
-        lambda: collector.states[max(collector.states)][:2] == at_rest, timeout=10)
+    # The newest sample (the recording subscription may be seconds behind).
+    assert ros.spin_until(lambda: collector.latest_state == at_rest, timeout=10)
 
 
 @pytest.mark.parametrize('override, name', [
@@ -184,3 +216,40 @@ def test_command_subscription_is_reliable_in_lockstep_only(ros, launch, mode, re
 
     assert ros.spin_until(plant_subscription, timeout=30), plant.output()
     assert plant_subscription().qos_profile.reliability == reliability
+
+
+def test_realtime_drops_and_counts_commands_that_answer_no_recent_sample(ros, launch):
+    """As a driver does (docs/interfaces.md): a command whose stamp is an hour ahead, zero,
+    or 5 s old answers no recent sample (unmatched); one answering a sample published more
+    than command_timeout ago is stale. Neither moves the valve."""
+    collector = SampleCollector(ros, answer_latest=True)     # answers nothing itself
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'command_timeout:=0.001',
+                   '-p', 'diagnostics_period:=0.1')
+    assert ros.spin_until(lambda: collector.latest_stamp is not None
+                          and collector.command_pub.get_subscription_count() >= 1,
+                          timeout=30), plant.output()
+    now = collector.latest_stamp
+    for stamp in (now + 3600 * 1000 * MS, 0, now - 5000 * MS):
+        collector.send(stamp, 10.0)
+    # A sample 50 ms older than the newest seen was published more than command_timeout
+    # ago, and is still one of the plant's last 1000.
+    old = collector.latest_stamp
+    assert ros.spin_until(lambda: collector.latest_stamp >= old + 50 * MS, timeout=30)
+    collector.send(old, 10.0)
+
+    def counters():
+        values = collector.plant_values()
+        return values if values and int(values['commands_received']) >= 4 else None
+
+    assert ros.spin_until(lambda: counters() is not None, timeout=30), plant.output()
+    values = counters()
+    # The valve stayed closed: every sample, up to one well after the last command, at rest.
+    after = collector.latest_stamp + 20 * MS
+    assert ros.spin_until(lambda: collector.states and max(collector.states) >= after,
+                          timeout=30)
+    params = AxisParameters.from_parameters(load_parameters('plant_node'))
+    at_rest = (params.initial_position, params.initial_velocity)
+    moved = [s for s, state in sorted(collector.states.items()) if state[:2] != at_rest]
+    assert not moved, f'the piston moved from t = {moved[0] * 1e-9:.3f} s'
+    assert (values['commands_received'], values.get('unmatched_commands'),
+            values.get('stale_commands'), values['commands_nonfinite']) == ('4', '3', '1', '0')

@@ -11,9 +11,14 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * A sample whose parts are not all in within ``controller.sync_timeout`` s (wall clock) is
   skipped and counted once a newer sample has begun to arrive (realtime; in lockstep no
   newer sample comes first, so a slow part only delays the answer).
-* No sample for ``controller.stale_timeout`` s (wall clock): 0 V is published once (stamped
-  with the last answered sample) and the node waits. A gap of more than stale_timeout
-  between consecutive sample stamps resets the law's memory (the loop was open).
+* No sample for ``controller.stale_timeout`` s (wall clock), in realtime: 0 V is published
+  once (stamped with the last answered sample) and the node waits. In lockstep the stale
+  timeout does not act (simulated time stands still while the plant waits; a slow plant
+  is not a dead sensor stream, and a 0 V the law did not compute would enter the
+  recording): the node is in lockstep while ``use_sim_time`` is true or ``/clock`` has a
+  publisher (only the lockstep plant publishes it), judged when the timeout would act.
+  A gap of more than stale_timeout between consecutive sample *stamps* (sample time)
+  resets the law's memory (the loop was open), in both modes.
 * A reference message goes into the buffer after the next answer, off the sample's path
   (decoding and inserting its 101 points takes ~0.2 ms), unless a waiting sample needs it
   or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS`` of the last answered sample.
@@ -335,12 +340,22 @@ class ControllerNode(Node):
         if self._last_sample_wall is None or self._stale_reported:
             return
         if now - self._last_sample_wall > self.settings.stale_timeout:
+            if self.in_lockstep():
+                return        # no wall-clock timeout acts on a lockstep trial
             self._stale_reported = True
             self.counters['stale_events'] += 1
             if self._last_stamp is not None:
                 self._publish_command(self._last_stamp, 0.0)
             self.get_logger().warn(
                 f'no sample for {self.settings.stale_timeout:g} s: valve command 0 V, waiting')
+
+    def in_lockstep(self):
+        """True while samples come in simulated time: ``use_sim_time`` is true, or
+        ``/clock`` has a publisher (the lockstep plant_node; a realtime plant and the
+        driver publish none). A graph query (~tens of us): asked only when the stale
+        timeout would act."""
+        return bool(self.get_parameter('use_sim_time').value) or \
+            self.count_publishers(interfaces.CLOCK_TOPIC) > 0
 
     def _publish_diagnostics(self):
         sync = self.sync.counters

@@ -41,6 +41,10 @@ class ReferenceBuffer:
     def __len__(self):
         return len(self._stamps)
 
+    def stamps(self):
+        """The stored stamps (ns), increasing."""
+        return list(self._stamps)
+
     def span(self):
         """(first_ns, last_ns) of the covered span, or None when empty."""
         return (self._stamps[0], self._stamps[-1]) if self._stamps else None

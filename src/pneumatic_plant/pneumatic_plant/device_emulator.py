@@ -17,12 +17,12 @@ not drift; a late wake-up advances the model over every elapsed period and sends
 import argparse
 import math
 import random
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
 
 from . import device_protocol as protocol
+from . import stop_signals
 from .device_calibration import SensorCalibration
 from .model import AxisParameters
 from .params import ConfigError, load_parameters, read_file, require
@@ -303,16 +303,14 @@ def main(argv=None):
         print(f'[FATAL] {NODE_NAME}: {exc}', file=sys.stderr)
         return 2
     core = EmulatorCore(settings, transport)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
+    # From here SIGINT and SIGTERM end the loop between two periods (stop_signals).
+    stop = stop_signals.take_over()
     host, port = transport.local_address
     print(f'{NODE_NAME}: listening on {host}:{port}, frames to {settings.host_address}:'
           f'{settings.host_port} at {settings.rate_hz:g} Hz, watchdog '
           f'{settings.watchdog_timeout * 1e3:g} ms', flush=True)
     try:
-        run_realtime(core, should_stop=lambda: bool(stop))
-    except KeyboardInterrupt:
-        pass
+        run_realtime(core, should_stop=lambda: stop.requested)
     finally:
         transport.close()
         print(core.status_line(), flush=True)

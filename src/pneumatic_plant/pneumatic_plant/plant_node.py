@@ -9,7 +9,10 @@ Clock modes (parameter ``clock_mode``):
 * ``realtime``: a wall-clock timer drives the loop. Stamps lie on the grid
   t0 + k * period; a late tick advances the model over every elapsed period but publishes
   one sample (missed periods are skipped, not caught up, and counted). The command held
-  over [t_k, t_k+1] is the latest valid one when t_k+1 is computed. /diagnostics carries,
+  over [t_k, t_k+1] is the latest valid one when t_k+1 is computed. As a driver does, a
+  command is taken only if its stamp is one of the last ``PUBLISHED_AT_KEPT`` samples
+  published (else ``unmatched_commands``) and it arrives within ``command_timeout`` of
+  that sample's publication (else ``stale_commands``). /diagnostics carries,
   besides counters, whole-run histograms (1 us bins) of |tick interval - period| and of
   the loop latency (sample k published -> command k received), which ``bench`` differences
   over its window (docs/performance.md).
@@ -33,15 +36,17 @@ from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
 from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
-                           prefer_asynchronous_publication, realtime_settings, run, spin)
+                           prefer_asynchronous_publication, realtime_settings, run, running,
+                           spin)
 from .params import ConfigError, check_durations, load_parameters, require
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
-#: Realtime: publish times kept for the loop latency (a command answering an older sample,
-#: 1 s late at 1 kHz, is not measured, only counted late).
+#: Realtime: publish times kept, by stamp, for the loop latency and to match commands (a
+#: command whose stamp is none of these is dropped as unmatched, as by a driver); more when
+#: ``command_timeout`` spans more samples, so that a timely command always matches.
 PUBLISHED_AT_KEPT = 1000
 
 
@@ -183,8 +188,12 @@ class PlantNode(Node):
         self.sample_index = 0           # k of the last published sample
         self.sample_stamp_ns = None     # its stamp
         self.samples_published = 0
+        self.commands_received = 0      # commands that decode, whatever happens to them
         self.late_commands = 0          # realtime: no command answering the previous sample
-        self.unmatched_commands = 0     # lockstep: command for a stamp other than the current
+        # Dropped: lockstep, a stamp other than the sample awaited (or answered twice);
+        # realtime, the stamp of none of the last PUBLISHED_AT_KEPT samples published.
+        self.unmatched_commands = 0
+        self.stale_commands = 0         # realtime: its sample published > command_timeout ago
         self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.missed_periods = 0
         self.resends = 0
@@ -211,9 +220,7 @@ class PlantNode(Node):
         else:
             apply_realtime_settings(self, settings.realtime_priority, settings.lock_memory,
                                     settings.cpu_affinity)
-            self._t0_ns = self.get_clock().now().nanoseconds
-            self._t0_mono = time.monotonic_ns()
-            self._publish_sample(0, self._t0_ns)
+            self._t0_ns = self._t0_mono = None     # set when the loop starts
             if settings.realtime_loop == 'timer':
                 self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
         self.get_logger().info(
@@ -241,7 +248,9 @@ class PlantNode(Node):
         self.samples_published += 1
         if not self.lockstep:
             self._published_at[stamp_ns] = time.monotonic_ns()
-            if len(self._published_at) > PUBLISHED_AT_KEPT:
+            settings = self.settings
+            if len(self._published_at) > max(
+                    PUBLISHED_AT_KEPT, int(settings.command_timeout * settings.rate_hz) + 2):
                 self._published_at.pop(next(iter(self._published_at)))
 
     def _finished(self):
@@ -264,7 +273,15 @@ class PlantNode(Node):
         clock), sleep through the margin up to ``deadline_busy_wait`` before the deadline
         (a sleep wakes ~13 us late at p50, ~50 us at p99 here; the executor's wait ~100 us at
         p99, hence the margin), poll the rest, then advance; otherwise the executor's own
-        spin."""
+        spin.
+
+        Realtime: time starts, and sample 0 goes out, when the loop starts (not at
+        construction: a command answering a sample published before the loop could
+        take it would be stale)."""
+        if not self.lockstep:
+            self._t0_ns = self.get_clock().now().nanoseconds
+            self._t0_mono = time.monotonic_ns()
+            self._publish_sample(0, self._t0_ns)
         if self.lockstep or self.settings.realtime_loop != 'deadline':
             spin(executor, self.context)
             return
@@ -273,7 +290,7 @@ class PlantNode(Node):
         deadline = self._t0_mono + period
         monotonic_ns, sleep = time.monotonic_ns, time.sleep
         next_diagnostics, stages = self._t0_mono, None
-        while self.context.ok():
+        while running(self.context):
             remaining = deadline - monotonic_ns()
             if remaining > margin:
                 executor.spin_once(timeout_sec=(remaining - margin) * 1e-9)
@@ -370,20 +387,27 @@ class PlantNode(Node):
         except cdr.CdrError:
             self.malformed_commands += 1     # no stamp to match: dropped
             return
+        self.commands_received += 1
         if self.lockstep:
             if not self._started or stamp_ns != self.sample_stamp_ns or \
                     self._answered_stamp == stamp_ns:
                 self.unmatched_commands += 1
                 return
-        if self.lockstep:
             now_s = stamp_ns * 1e-9
         else:
+            # As a driver (docs/interfaces.md): a command answers one of the recent samples
+            # and arrives within command_timeout of it, or it is dropped.
             now_mono = time.monotonic_ns()
-            now_s = now_mono * 1e-9
             published = self._published_at.get(stamp_ns)
-            if published is not None:
-                self.latencies.add((now_mono - published) * 1e-9)
-                self.latency_histogram.add_ns(now_mono - published)
+            if published is None:
+                self.unmatched_commands += 1
+                return
+            self.latencies.add((now_mono - published) * 1e-9)
+            self.latency_histogram.add_ns(now_mono - published)
+            if now_mono - published > self.settings.command_timeout * 1e9:
+                self.stale_commands += 1
+                return
+            now_s = now_mono * 1e-9
         self.guard.offer(voltage, now_s)
         self._answered_stamp = stamp_ns
         if self.lockstep:
@@ -419,13 +443,14 @@ class PlantNode(Node):
             'sample_index': self.sample_index,
             'sample_time_s': (self.sample_stamp_ns or 0) * 1e-9,
             'sample_stamp_ns': self.sample_stamp_ns or 0,
-            'commands_received': counters.received,
+            'commands_received': self.commands_received,
             'commands_nonfinite': counters.nonfinite,
             'commands_malformed': self.malformed_commands,
             'commands_clamped': counters.clamped,
             'command_timeouts': counters.timeouts,
             'late_commands': self.late_commands,
             'unmatched_commands': self.unmatched_commands,
+            'stale_commands': self.stale_commands,
             'missed_periods': self.missed_periods,
             'lockstep_resends': self.resends,
             'period_p50_s': stats['p50'],
@@ -440,7 +465,8 @@ class PlantNode(Node):
             'realtime_loop': self.settings.realtime_loop,
         }
         bad = (counters.nonfinite or counters.timeouts or self.missed_periods
-               or self.malformed_commands)
+               or self.malformed_commands or self.stale_commands
+               or (self.unmatched_commands and not self.lockstep))
         yield
         level = diagnostics.WARN if bad else diagnostics.OK
         message = 'ok' if not bad else 'commands dropped, timed out or periods missed'
