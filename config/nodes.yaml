@@ -5,7 +5,8 @@ plant_node:
   ros__parameters:
     rate_hz: 1000.0              # sample rate, Hz
     clock_mode: realtime         # realtime | lockstep
-    command_timeout: 0.005       # s: a command older than this sets the valve to 0 V
+    command_timeout: 0.005       # s: a command older than this sets the valve to 0 V; realtime: a
+                                 # command arriving this long after its sample is dropped (stale_commands)
     duration: 0.0                # s of (simulated) time to run, 0 = until stopped
     diagnostics_period: 0.5      # s (wall clock) between /diagnostics messages
     lockstep_timeout: 10.0       # s (wall clock) to wait for the command answering a sample
@@ -42,6 +43,11 @@ driver_node:
     stale_timeout: 0.02          # s without a valid sensor frame -> 0 V, output off, latched
     safe_frame_period: 0.01      # s between 0 V frames while the sensor stream is stale
     diagnostics_period: 0.5      # s between /diagnostics messages
+    # A managed (lifecycle) node: it starts unconfigured and drives nothing; configure opens
+    # the socket and waits for the board, activate enables the valve (docs/hardware.md).
+    configure_timeout: 5.0       # s configure waits for the first valid sensor frame
+    autostart: false             # true: configure + activate at start (simulated path only;
+                                 # keep false on a rig)
 
 device_emulator:
   ros__parameters:
@@ -132,7 +138,8 @@ smc_node:
     lock_memory: false           # true: mlockall (needs permission; warns if refused)
     cpu_affinity: -1             # >= 0: every thread of the node on this CPU (warns if refused); -1: any
     controller:
-      stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait;
+      stale_timeout: 0.05          # s (wall clock) without a state sample: publish 0 V once, wait
+                                   # (realtime only: not with use_sim_time or a /clock publisher);
                                    # a gap this long between sample stamps resets the law's memory
       sync_timeout: 0.002          # s (wall clock): a sample whose parts are not all in by then is
                                    # skipped once a newer one arrives (realtime; lockstep only waits)

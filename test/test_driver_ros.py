@@ -11,6 +11,7 @@ test process closing a PD loop itself; stalls of the emulator process of 70-250 
 measured at load 4) does not trip them by accident; the behaviour does not depend on
 either. Each test prints the reaction times and errors it measured.
 """
+import collections
 import select
 import signal
 import socket
@@ -131,9 +132,12 @@ class Topics:
         self.ros = ros
         node = ros.node
         self.states, self.pressures = {}, ({}, {})
+        self.recent = collections.deque(maxlen=1000)   # positions, newest last
+        self.newest = 0           # stamp of the newest sample
         self.received_at = {}
         self.diagnostics = None
         self.diagnostics_at = 0.0  # monotonic receipt time of the latest
+        self.reports = 0          # driver reports received
         self.target = None        # m; None = the test process sends no command
         self.reference = {}       # stamp ns -> position, from reference_node
         self.command_pub = node.create_publisher(
@@ -156,6 +160,8 @@ class Topics:
         stamp = interfaces.stamp_to_ns(msg.header.stamp)
         y, v = msg.position[0], msg.velocity[0]
         self.states[stamp] = (y, v, msg.effort[0])
+        self.recent.append(y)
+        self.newest = max(self.newest, stamp)
         self.received_at[stamp] = time.monotonic()
         if self.target is not None:
             voltage = max(-10.0, min(10.0, 100.0 * (self.target - y) - 10.0 * v))
@@ -169,6 +175,7 @@ class Topics:
                 self.diagnostics = (status.level, status.message,
                                     {kv.key: kv.value for kv in status.values})
                 self.diagnostics_at = time.monotonic()
+                self.reports += 1
 
     def _on_reference(self, msg):
         start = interfaces.stamp_to_ns(msg.header.stamp)
@@ -180,12 +187,13 @@ class Topics:
         return int(self.diagnostics[2][name]) if self.diagnostics else -1
 
     def settled(self, target, tolerance, count=200):
-        recent = sorted(self.states)[-count:]
-        return len(recent) == count and all(
-            abs(self.states[s][0] - target) < tolerance for s in recent)
+        """The last ``count`` samples (stamps increase: arrival order) within tolerance."""
+        if len(self.recent) < count:
+            return False
+        return all(abs(self.recent[-i] - target) < tolerance for i in range(1, count + 1))
 
     def latest(self):
-        return self.states[max(self.states)] if self.states else None
+        return self.states[self.newest] if self.states else None
 
     def states_since(self, t):
         return [s for s, r in self.received_at.items() if r > t]
@@ -203,7 +211,7 @@ class Rig:
     loopback ports."""
 
     def __init__(self, ros, launch, driver_args=(), emulator_args=(), rate_hz=RATE_HZ,
-                 pressures=False, proxy=True):
+                 pressures=False, proxy=True, autostart=True):
         driver_port, emulator_port = free_ports(2)
         self.proxy = LinkProxy(driver_port, emulator_port) if proxy else None
         to_driver, to_emulator = self.proxy.ports if proxy else (emulator_port, driver_port)
@@ -218,13 +226,26 @@ class Rig:
                              '-p', f'stale_timeout:={STALE_TIMEOUT}',
                              '-p', f'command_timeout:={COMMAND_TIMEOUT}',
                              '-p', 'safe_frame_period:=0.1',
-                             '-p', 'diagnostics_period:=0.1', *driver_args)
+                             '-p', 'diagnostics_period:=0.1',
+                             '-p', f'autostart:={str(autostart).lower()}',
+                             '-p', f'configure_timeout:={START_TIMEOUT}', *driver_args)
         self.topics = Topics(ros, pressures)
         self.ros = ros
+        self.launch = launch
+
+    def command(self, name, *args, timeout=START_TIMEOUT):
+        """Run the shell command ``name`` (pneumatic_plant) while this process keeps
+        spinning (its PD loop answers the samples); returns (exit code, its output)."""
+        process = self.launch('pneumatic_plant', name, *args, '--timeout', str(timeout))
+        self.wait(lambda: process.poll() is not None, timeout + START_TIMEOUT,
+                  f'{name} {" ".join(args)} to finish')
+        return process.poll(), process.output().strip()
 
     def wait(self, predicate, timeout=20.0, what=''):
         ok = self.ros.spin_until(predicate, timeout)
-        assert ok, f'timed out waiting for {what}\n--- driver:\n{self.driver.output()}' \
+        assert ok, f'timed out waiting for {what}; latest state {self.topics.latest()}, ' \
+                   f'diagnostics {self.topics.diagnostics}' \
+                   f'\n--- driver:\n{self.driver.output()}' \
                    f'\n--- emulator:\n{self.emulator.output()[-2000:]}'
 
     def wait_counter_steady(self, name, period=0.5):
@@ -395,6 +416,7 @@ def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     level, message, values = topics.diagnostics
     assert level == DiagnosticStatus.ERROR
     assert 'stale' in message
+    assert values['lifecycle_state'] == 'active'          # a latch, not a transition
     # Nothing is published without a frame: the count of samples stands still while the
     # link is down (and every frame received was published). The valve is off at the device.
     assert topics.counter('frames_published') == topics.counter('frames_received')
@@ -546,6 +568,138 @@ def test_driver_killed_the_device_watchdog_zeroes_the_valve(rig):
           f'(watchdog {WATCHDOG_TIMEOUT * 1e3:.0f} ms)')
 
 
+# -- lifecycle and the shell commands -----------------------------------------------------
+def held_off_since(proxy, t):
+    """From the first disabled command frame sent after ``t``: (every command frame sent
+    since, every sensor frame in which the device reports applying one of them)."""
+    first = next(c for s, c in proxy.commands if s > t and not c.enabled).sequence
+    with proxy._lock:
+        commands = [c for _, c in proxy.commands
+                    if protocol.sequence_delta(c.sequence, first) >= 0]
+        applied = [f for _, f in proxy.sensors
+                   if protocol.sequence_delta(f.last_command_sequence, first) >= 0]
+    return commands, applied
+
+
+def assert_held_off(proxy, t):
+    """Since the first disabled command after ``t``: only 0 V disabled frames were sent,
+    and the device applied 0 V with its output disabled."""
+    commands, applied = held_off_since(proxy, t)
+    assert all((c.voltage_mv, c.enabled) == (0, False) for c in commands)
+    assert applied and all(f.applied_voltage_mv == 0 and not f.status & SensorStatus.ENABLED
+                           for f in applied)
+
+
+def device_off(proxy, t, count=20):
+    """True once the last ``count`` sensor frames after ``t`` report 0 V, output disabled."""
+    frames = proxy.since(t)[0]
+    return len(frames) >= count and all(
+        f.applied_voltage_mv == 0 and not f.status & SensorStatus.ENABLED
+        for f in frames[-count:])
+
+
+def device_driven(proxy, t):
+    """True once a sensor frame after ``t`` reports the output enabled at a voltage."""
+    return any(f.status & SensorStatus.ENABLED and f.applied_voltage_mv
+               for f in proxy.since(t)[0])
+
+
+def test_driver_starts_unconfigured_and_drives_the_valve_only_while_active(rig):
+    """autostart false (a rig): a controller that publishes from the start moves nothing
+    until activate; deactivate and the e-stop command hold 0 V, output disabled."""
+    r = rig(autostart=False)
+    topics, proxy = r.topics, r.proxy
+    topics.target = 0.40                 # a controller answering every sample from the start
+    r.wait(lambda: topics.diagnostics is not None and len(proxy.sensors) > 50,
+           START_TIMEOUT, 'the driver up and the board sending')
+    reports = topics.reports
+    r.wait(lambda: topics.reports > reports + 10, what='ten more reports of the driver')
+    assert proxy.commands == [] and topics.states == {}     # nothing sent, nothing published
+    assert topics.diagnostics[2]['lifecycle_state'] == 'unconfigured'
+    # configure: samples flow, the controller answers them, the valve stays off.
+    code, out = r.command('lifecycle', 'driver_node', 'configure')
+    assert code == 0 and 'configure: unconfigured -> inactive' in out, out
+    r.wait(lambda: topics.counter('commands_blocked') > 100, what='blocked commands')
+    assert topics.diagnostics[2]['lifecycle_state'] == 'inactive'
+    sensors, commands = proxy.since(0.0)
+    assert commands and all((c.voltage_mv, c.enabled) == (0, False) for c in commands)
+    assert all(f.applied_voltage_mv == 0 and not f.status & SensorStatus.ENABLED
+               for f in sensors)
+    # activate: the valve is driven and the piston goes where the controller says.
+    t_active = time.monotonic()
+    code, out = r.command('lifecycle', 'driver_node', 'activate')
+    assert code == 0 and 'activate: inactive -> active' in out, out
+    r.wait(lambda: topics.latest()[0] > 0.35, what='the piston driven towards 0.40 m')
+    assert any(c.enabled and c.voltage_mv for c in proxy.since(t_active)[1])
+    topics.target = 0.20
+    r.wait(lambda: topics.latest()[0] < 0.25, what='the piston driven back towards 0.20 m')
+    # The estop command latches the driver's e-stop: every command is blocked, the device
+    # applies 0 V, disabled (where the piston then goes is the trapped air's business),
+    # until reset_estop.
+    t_stop = time.monotonic()
+    code, out = r.command('estop')
+    assert code == 0 and out.startswith('estop: /estop: e-stop latched'), out
+    r.wait(lambda: device_off(proxy, t_stop), what='the valve off after estop')
+    r.wait(lambda: topics.diagnostics[2]['estop'] == 'True', what='the latch reported')
+    topics.target = 0.40
+    blocked = topics.counter('commands_blocked')
+    r.wait(lambda: topics.counter('commands_blocked') > blocked + 100, what='blocked commands')
+    assert_held_off(proxy, t_stop)
+    t_reset = time.monotonic()
+    code, out = r.command('reset_estop')
+    assert code == 0 and 'reset (e-stop' in out, out
+    r.wait(lambda: device_driven(proxy, t_reset), what='the valve driven after the reset')
+    # deactivate: 0 V, output disabled at once and for every later sample.
+    t_off = time.monotonic()
+    code, out = r.command('lifecycle', 'driver_node', 'deactivate')
+    assert code == 0 and 'deactivate: active -> inactive' in out, out
+    r.wait(lambda: device_off(proxy, t_off), what='the valve off after deactivate')
+    topics.target = 0.20
+    blocked = topics.counter('commands_blocked')
+    r.wait(lambda: topics.counter('commands_blocked') > blocked + 100, what='blocked commands')
+    assert_held_off(proxy, t_off)
+    # shutdown: finalized, the socket closed, the process still up until stopped.
+    code, out = r.command('lifecycle', 'driver_node', 'shutdown')
+    assert code == 0 and 'shutdown: inactive -> finalized' in out, out
+    assert r.driver.poll() is None
+    assert r.driver.stop() == 0
+
+
+def test_configure_without_a_board_fails_cleanly_and_bad_transitions_are_refused(
+        ros, launch):
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    driver_port, silent_port = free_ports(2)           # nothing listens on silent_port
+    driver = launch('pneumatic_plant', 'driver_node', '--ros-args',
+                    '-p', f'local_port:={driver_port}', '-p', f'device_port:={silent_port}',
+                    '-p', 'configure_timeout:=1.0')
+
+    def command(*args, timeout=START_TIMEOUT):
+        process = launch('pneumatic_plant', *args, '--timeout', str(timeout))
+        return process.wait(timeout + START_TIMEOUT), process.output().strip()
+
+    code, out = command('lifecycle', 'driver_node', 'configure')
+    assert code == 1 and "configure failed, state 'unconfigured'" in out, out
+    assert f'no valid sensor frame from 127.0.0.1:{silent_port} within 1 s' in driver.output()
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind((LOOPBACK, driver_port))                # the driver closed its socket
+    probe.close()
+    code, out = command('lifecycle', 'driver_node')
+    assert (code, out) == (0, 'lifecycle: /driver_node: unconfigured')
+    code, out = command('lifecycle', 'driver_node', 'activate')
+    assert code == 1 and "cannot activate from 'unconfigured'" in out, out
+    # A raw request with a transition id this state does not have is refused, not fatal.
+    client = ros.node.create_client(ChangeState, '/driver_node/change_state')
+    assert client.wait_for_service(timeout_sec=START_TIMEOUT)
+    future = client.call_async(ChangeState.Request(
+        transition=Transition(id=Transition.TRANSITION_ACTIVATE)))
+    assert ros.spin_until(future.done, START_TIMEOUT)
+    assert future.result().success is False
+    code, out = command('lifecycle', 'driver_node')
+    assert (code, out) == (0, 'lifecycle: /driver_node: unconfigured')
+    assert driver.stop() == 0
+
+
 # -- configuration -----------------------------------------------------------------------
 @pytest.mark.parametrize('override, name', [
     ('calibration.position_scale:=0.0', 'calibration.position_scale'),
@@ -555,6 +709,6 @@ def test_driver_killed_the_device_watchdog_zeroes_the_valve(rig):
 ])
 def test_bad_configuration_stops_the_driver_naming_it(launch, override, name):
     driver = launch('pneumatic_plant', 'driver_node', '--ros-args', '-p', override,
-                    '-p', 'local_port:=0')
+                    '-p', 'local_port:=0', '-p', 'autostart:=true')
     assert driver.wait(timeout=30) == 2
     assert f'"{name}"' in driver.output()

@@ -24,6 +24,11 @@ setup(
             'plant_node = pneumatic_plant.plant_node:main',
             'driver_node = pneumatic_plant.driver_node:main',
             'device_emulator = pneumatic_plant.device_emulator:main',
+            'estop = pneumatic_plant.commands.estop:main_estop',
+            'reset_estop = pneumatic_plant.commands.estop:main_reset_estop',
+            'lifecycle = pneumatic_plant.commands.lifecycle:main',
+            'param_get = pneumatic_plant.commands.param:main_get',
+            'param_set = pneumatic_plant.commands.param:main_set',
         ],
     },
 )

@@ -25,20 +25,21 @@ docs/hardware.md describes the behaviour; in short:
   only trips when the driver itself is gone), with 0 V and ENABLE clear while latched.
 * Latches: an e-stop, and the stale fault (no valid frame for ``stale_timeout``), hold the
   valve at 0 V with ENABLE clear until :meth:`DriverCore.reset_estop`.
+* The core starts inactive: every valid frame is answered with 0 V and ENABLE clear and
+  every command is blocked until :meth:`DriverCore.activate` (the node's lifecycle
+  ``activate``); :meth:`DriverCore.deactivate` returns to that at once.
 
 All times are integer nanoseconds of a monotonic clock passed in by the caller, so the
 core runs deterministically under test.
 """
-import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
 from . import device_protocol as protocol
 from .command_guard import CommandGuard
-from .device_calibration import SensorCalibration
+from .driver_settings import DriverSettings  # noqa: F401 - re-exported
 from .loop_stats import PeriodStats
-from .model import AxisParameters, pneumatic_force
-from .params import ConfigError, require
+from .model import pneumatic_force
 from .velocity import VelocityEstimator
 
 #: How many recent samples (stamp -> sequence) and sent commands are remembered.
@@ -46,100 +47,6 @@ MEMORY = 1000
 
 #: Counter name of each frame type the driver sends.
 SENT_KINDS = ('command', 'keepalive', 'limit', 'safe')
-
-
-@dataclass(frozen=True)
-class DriverSettings:
-    """The driver's parameters (config/nodes.yaml ``driver_node``, config/axis.yaml)."""
-
-    axis: AxisParameters
-    calibration: SensorCalibration
-    local_address: str
-    local_port: int
-    device_address: str
-    device_port: int
-    position_range_margin: float   # m beyond [0, stroke] a position is still physical
-    pressure_range_min: float      # Pa absolute
-    pressure_range_max: float      # Pa absolute
-    velocity_range_max: float      # m/s
-    soft_limit_margin: float       # m from each end stop
-    valve_voltage_limit: float     # V, 0 = valve.voltage_max
-    velocity_filter_cutoff: float  # Hz
-    command_timeout: float         # s
-    stale_timeout: float           # s
-    safe_frame_period: float       # s
-    diagnostics_period: float      # s
-
-    @classmethod
-    def from_parameters(cls, values):
-        axis = AxisParameters.from_parameters(values)
-        settings = cls(
-            axis=axis,
-            calibration=SensorCalibration.from_parameters(values, axis),
-            local_address=require(values, 'local_address', str),
-            local_port=require(values, 'local_port', int),
-            device_address=require(values, 'device_address', str),
-            device_port=require(values, 'device_port', int),
-            **{name: require(values, name) for name in (
-                'position_range_margin', 'pressure_range_min', 'pressure_range_max',
-                'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
-                'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
-                'safe_frame_period', 'diagnostics_period')})
-        settings.validate()
-        return settings
-
-    def validate(self):
-        def bad(name, why):
-            raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: {why}')
-
-        for name in ('position_range_margin', 'pressure_range_min', 'pressure_range_max',
-                     'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
-                     'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
-                     'safe_frame_period', 'diagnostics_period'):
-            if not math.isfinite(getattr(self, name)):
-                bad(name, 'must be finite')
-        for name in ('velocity_range_max', 'velocity_filter_cutoff', 'command_timeout',
-                     'stale_timeout', 'safe_frame_period', 'diagnostics_period'):
-            if getattr(self, name) <= 0.0:
-                bad(name, 'must be > 0')
-        axis = self.axis
-        if self.position_range_margin < 0.0:
-            bad('position_range_margin', 'must be >= 0 m')
-        if self.pressure_range_min < 0.0:
-            bad('pressure_range_min', 'must be >= 0 Pa (pressures are absolute)')
-        if self.pressure_range_min > axis.atmospheric_pressure:
-            bad('pressure_range_min', f'must be <= model.atmospheric_pressure '
-                                      f'({axis.atmospheric_pressure:g} Pa), or normal '
-                                      'readings are rejected')
-        if self.pressure_range_max < axis.supply_pressure:
-            bad('pressure_range_max', f'must be >= model.supply_pressure '
-                                      f'({axis.supply_pressure:g} Pa), or normal readings '
-                                      'are rejected')
-        if not 0.0 <= self.soft_limit_margin < axis.stroke / 2.0:
-            bad('soft_limit_margin', f'must lie in [0, model.stroke / 2) = '
-                                     f'[0, {axis.stroke / 2.0:g}) m')
-        if not 0.0 <= self.valve_voltage_limit <= axis.voltage_max:
-            bad('valve_voltage_limit', f'must lie in [0, valve.voltage_max] = '
-                                       f'[0, {axis.voltage_max:g}] V (0 = valve.voltage_max)')
-        if self.voltage_limit > protocol.MILLIVOLT_FIELD_LIMIT:
-            bad('valve_voltage_limit', f'the protocol carries at most '
-                                       f'{protocol.MILLIVOLT_FIELD_LIMIT} V; set a limit')
-        if self.stale_timeout < self.command_timeout:
-            bad('stale_timeout', f'must be >= command_timeout ({self.command_timeout!r} s)')
-
-    @property
-    def voltage_limit(self):
-        """Largest |voltage| forwarded to the valve, V."""
-        return self.valve_voltage_limit or self.axis.voltage_max
-
-    @property
-    def soft_limits(self):
-        """(lower, upper) positions in m beyond which commands into the stop are cut."""
-        return self.soft_limit_margin, self.axis.stroke - self.soft_limit_margin
-
-    @property
-    def position_range(self):
-        return -self.position_range_margin, self.axis.stroke + self.position_range_margin
 
 
 @dataclass(frozen=True)
@@ -174,7 +81,7 @@ class DriverCounters:
     unmatched_commands: int = 0    # stamp of no recent sample: dropped
     stale_commands: int = 0        # answering a sample received > command_timeout ago: dropped
     late_commands: int = 0         # samples not answered before the next one (as plant_node)
-    commands_blocked: int = 0      # arrived while e-stopped or faulted: dropped
+    commands_blocked: int = 0      # arrived while inactive, e-stopped or faulted: dropped
     soft_limit_cuts: int = 0
     stale_events: int = 0
     estops: int = 0
@@ -196,6 +103,7 @@ class DriverCore:
         self.guard = CommandGuard(settings.voltage_limit, settings.command_timeout)
         self.velocity = VelocityEstimator(settings.velocity_filter_cutoff, 'velocity_filter_cutoff')
         self.stream = 'waiting'        # waiting (no frame yet) | running | stale
+        self.active = False            # the valve may be driven (lifecycle state active)
         self.estopped = False
         self.fault = None              # latched fault (text) or None
         self.last_sample = None
@@ -223,6 +131,17 @@ class DriverCore:
         self.guard.voltage_max = settings.voltage_limit
         self.guard.timeout = settings.command_timeout
         self.velocity.set_cutoff(settings.velocity_filter_cutoff)
+
+    def link_opened(self):
+        """Forget the sensor stream of an earlier link (the node's configure): the stream
+        waits for its first frame again. Latches and counters are kept."""
+        self.stream = 'waiting'
+        self._last_sequence = None
+        self._last_valid_ns = None
+        self._samples.clear()
+        self._answered_stamp = None
+        self.last_sample = None
+        self.velocity.reset()
 
     def take_events(self):
         """[(level, text)] of what happened since the last call ('info'|'warn'|'error')."""
@@ -328,7 +247,7 @@ class DriverCore:
     def _answer(self, sensor_sequence, now_ns):
         """Send what this sample needs from the driver itself (nothing while the
         controller answers and no limit is hit)."""
-        if self.estopped or self.fault:
+        if self.holding:
             self._send_frame(0.0, False, sensor_sequence, now_ns, 'safe')
             return
         _, newly_timed_out = self.guard.voltage(now_ns * 1e-9)
@@ -368,7 +287,7 @@ class DriverCore:
         voltage = self.guard.offer(voltage, now_ns * 1e-9)
         if voltage is None:
             return None
-        if self.estopped or self.fault:
+        if self.holding:
             c.commands_blocked += 1
             return None
         if self.drives_into_stop(voltage):
@@ -416,6 +335,49 @@ class DriverCore:
         """Leave the device safe (0 V, output disabled), for example at shutdown."""
         self._send_safe(now_ns)
 
+    @property
+    def holding(self):
+        """True while the valve is held at 0 V with ENABLE clear (inactive or latched)."""
+        return not self.active or self.estopped or bool(self.fault)
+
+    # -- lifecycle -------------------------------------------------------------------
+    def activate(self, now_ns):
+        """Allow the valve to be driven: the operator's explicit start.
+
+        Refused while the e-stop is latched (only :meth:`reset_estop` clears it) or when no
+        valid sensor frame arrived within ``stale_timeout``; a latched fault is cleared, as
+        by :meth:`reset_estop`. Returns (success, message). Until the first command the
+        device gets 0 V, enabled (the keep-alive)."""
+        if self.estopped:
+            return False, 'activate refused: e-stop latched; call reset_estop first'
+        if not self.fresh(now_ns):
+            return False, ('activate refused: no valid sensor frame for more than '
+                           f'{self.settings.stale_timeout:g} s; restore the device link first')
+        cleared = f' (cleared: {self.fault})' if self.fault else ''
+        self.active = True
+        self.fault = None
+        self.guard.reset()
+        self._last_forwarded_ns = None
+        message = f'active: valve commands are forwarded{cleared}'
+        self._event('info', message)
+        return True, message
+
+    def deactivate(self, now_ns):
+        """Hold the valve at 0 V with ENABLE clear, now and for every later sample, until
+        :meth:`activate`. Returns (True, message)."""
+        self.active = False
+        self._send_safe(now_ns)
+        message = 'inactive: valve at 0 V, output disabled until activate'
+        self._event('info', message)
+        return True, message
+
+    def fail(self, reason, now_ns):
+        """Latch a fault of the driver itself (``reason``): 0 V, output disabled, until
+        :meth:`reset_estop`."""
+        self.fault = self.fault or reason
+        self._send_safe(now_ns)
+        self._event('error', f'{reason}: valve at 0 V, output disabled (latched)')
+
     def fresh(self, now_ns):
         """True if a valid sensor frame arrived within ``stale_timeout``."""
         return self._last_valid_ns is not None and \
@@ -444,7 +406,8 @@ class DriverCore:
         self.estopped, self.fault = False, None
         self.guard.reset()
         self._last_forwarded_ns = None
-        message = f'reset ({cleared}): commands are forwarded again'
+        message = (f'reset ({cleared}): commands are forwarded again' if self.active else
+                   f'reset ({cleared}): the valve stays disabled until activate')
         self._event('info', message)
         return True, message
 
@@ -467,6 +430,8 @@ class DriverCore:
             level = 'error'
         if self.estopped:
             problems.append('e-stop latched')
+        if not self.active:
+            problems.append('inactive (valve disabled until activate)')
         if self.stream == 'waiting':
             problems.append('waiting for the device')
         if self.device_status & status.WATCHDOG_TRIPPED and self.stream == 'running':
@@ -481,6 +446,7 @@ class DriverCore:
         last = self.last_sample
         values = {
             'stream': self.stream,
+            'active': self.active,
             'estop': self.estopped,
             'fault': self.fault or '',
             'last_frame_age_s': ((now_ns - self._last_valid_ns) * 1e-9

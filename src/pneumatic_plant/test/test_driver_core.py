@@ -24,12 +24,15 @@ def make_settings(**overrides):
 class Rig:
     """A DriverCore on a fake link and a fake clock; builds device frames in SI units."""
 
-    def __init__(self, **overrides):
+    def __init__(self, active=True, **overrides):
         self.settings = make_settings(**overrides)
         self.sent = []
         self.core = DriverCore(self.settings, self.sent.append)
         self.sequence = 0
         self.now = 1000 * MS
+        # active=True: as activate() leaves it (activate itself needs a fresh frame and is
+        # tested on its own).
+        self.core.active = active
 
     def frame(self, y=0.25, v=0.0, p1=3.5e5, p2=3.0e5, status=ENABLED, sequence=None,
               time_us=None):
@@ -296,6 +299,89 @@ def test_estop_latches_zero_volts_and_enable_off_until_reset():
     assert rig.command(4.0, sample) == 4.0
     last = rig.commands()[-1]
     assert (last.voltage_mv, last.enabled) == (4000, True)
+
+
+# -- lifecycle: inactive until activate ---------------------------------------------------
+def test_a_new_core_is_inactive_answers_every_frame_disabled_and_blocks_commands():
+    rig = Rig(active=False)
+    for _ in range(5):
+        sample = rig.receive(rig.frame())
+        assert sample is not None                      # the state stream flows
+        assert rig.command(4.0, sample) is None
+    assert rig.commands() and all(
+        (f.voltage_mv, f.enabled) == (0, False) for f in rig.commands())
+    assert len(rig.commands()) == 5                    # one safe answer per frame
+    assert rig.core.counters.commands_blocked == 5
+    level, message, values = rig.core.diagnostics(rig.now)
+    assert level == 'warn' and 'inactive' in message and values['active'] is False
+
+
+def test_activate_forwards_commands_and_deactivate_holds_zero_volts_disabled():
+    rig = Rig(active=False)
+    rig.receive(rig.frame())
+    ok, message = rig.core.activate(rig.now)
+    assert ok and 'active' in message
+    sample = rig.receive(rig.frame())                   # keep-alive until the first command
+    assert (rig.commands()[-1].voltage_mv, rig.commands()[-1].enabled) == (0, True)
+    assert rig.command(3.0, sample) == 3.0
+    assert (rig.commands()[-1].voltage_mv, rig.commands()[-1].enabled) == (3000, True)
+    sent = len(rig.sent)
+    ok, message = rig.core.deactivate(rig.now)
+    assert ok and 'activate' in message
+    assert len(rig.sent) == sent + 1                    # at once, not at the next frame
+    for _ in range(3):
+        sample = rig.receive(rig.frame())
+        assert rig.command(3.0, sample) is None
+    assert all((f.voltage_mv, f.enabled) == (0, False) for f in rig.commands()[sent:])
+    assert rig.core.activate(rig.now)[0]
+    sample = rig.receive(rig.frame())
+    assert rig.command(-2.0, sample) == -2.0
+
+
+def test_activate_is_refused_while_estopped_or_stale_and_clears_a_fault():
+    rig = Rig(active=False, stale_timeout=0.02)
+    ok, message = rig.core.activate(rig.now)
+    assert not ok and 'no valid sensor frame' in message     # the board never answered
+    rig.receive(rig.frame())
+    rig.core.estop(rig.now)
+    ok, message = rig.core.activate(rig.now)
+    assert not ok and 'e-stop' in message and 'reset_estop' in message
+    ok, message = rig.core.reset_estop(rig.now)
+    assert ok and 'until activate' in message           # reset does not enable the valve
+    assert rig.core.holding
+    rig.advance(30 * MS)                                # stale while inactive: latched
+    assert rig.core.fault and not rig.core.activate(rig.now)[0]
+    rig.receive(rig.frame())
+    ok, message = rig.core.activate(rig.now)            # fresh again: the explicit start
+    assert ok and 'cleared: sensor frames stale' in message and rig.core.fault is None
+    sample = rig.receive(rig.frame())
+    assert rig.command(2.0, sample) == 2.0
+
+
+def test_a_driver_fault_latches_zero_volts_until_reset():
+    rig = Rig()
+    sample = rig.receive(rig.frame())
+    rig.command(2.0, sample)
+    rig.core.fail('driver error: boom', rig.now)
+    assert (rig.commands()[-1].voltage_mv, rig.commands()[-1].enabled) == (0, False)
+    sample = rig.receive(rig.frame())
+    assert rig.command(2.0, sample) is None
+    assert rig.core.diagnostics(rig.now)[0] == 'error'
+    assert [lvl for lvl, _ in rig.core.take_events()].count('error') == 1
+    assert rig.core.reset_estop(rig.now)[0]
+    sample = rig.receive(rig.frame())
+    assert rig.command(2.0, sample) == 2.0             # still active after the reset
+
+
+def test_a_reopened_link_waits_for_its_first_frame_and_keeps_the_latches():
+    rig = Rig(stale_timeout=0.02)
+    rig.receive(rig.frame(sequence=900))
+    rig.core.estop(rig.now)
+    rig.core.link_opened()
+    rig.advance(100 * MS)                               # no stale fault for the old link
+    assert rig.core.stream == 'waiting' and rig.core.fault is None
+    sample = rig.receive(rig.frame(sequence=1))         # a restarted board, sequence 1
+    assert sample is not None and rig.core.estopped
 
 
 # -- stale sensor stream -----------------------------------------------------------------
