@@ -34,6 +34,7 @@ at least one field (a point without values says nothing): the (points, joints) a
 then at most four times the bytes of the values, and the point count is checked against
 that before they are allocated.
 """
+import functools
 import struct
 from dataclasses import dataclass
 
@@ -382,30 +383,26 @@ def _uniform_points(c, data, count, n_joints, out, times, store):
     return count
 
 
-_POINT_DTYPES = {}
-
-
+@functools.lru_cache(maxsize=32)
 def _point_dtype(lengths, stride):
     """Structured dtype of a JointTrajectoryPoint starting 8-byte aligned, or None when
-    ``stride`` is not its size (the layout is then not the one assumed)."""
-    key = (lengths, stride)
-    if key not in _POINT_DTYPES:
-        names, formats, offsets, rel = [], [], [], 0
-        for f, n in enumerate(lengths):
-            names.append(f'n{f}'), formats.append('<u4'), offsets.append(rel)
-            rel += 4
-            if n:
-                rel += (-rel) % 8
-                names.append(f'v{f}'), formats.append(('<f8', (n,))), offsets.append(rel)
-                rel += 8 * n
-        rel += (-rel) % 4
-        names += ['sec', 'nsec']
-        formats += ['<i4', '<u4']
-        offsets += [rel, rel + 4]
-        _POINT_DTYPES[key] = (np.dtype({'names': names, 'formats': formats,
-                                        'offsets': offsets, 'itemsize': stride})
-                              if rel + 8 == stride and stride % 8 == 0 else None)
-    return _POINT_DTYPES[key]
+    ``stride`` is not its size (the layout is then not the one assumed). Cached for a
+    bounded number of layouts: the key comes from the wire."""
+    names, formats, offsets, rel = [], [], [], 0
+    for f, n in enumerate(lengths):
+        names.append(f'n{f}'), formats.append('<u4'), offsets.append(rel)
+        rel += 4
+        if n:
+            rel += (-rel) % 8
+            names.append(f'v{f}'), formats.append(('<f8', (n,))), offsets.append(rel)
+            rel += 8 * n
+    rel += (-rel) % 4
+    names += ['sec', 'nsec']
+    formats += ['<i4', '<u4']
+    offsets += [rel, rel + 4]
+    return (np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                      'itemsize': stride})
+            if rel + 8 == stride and stride % 8 == 0 else None)
 
 
 def message_size(data, type_name):
