@@ -13,7 +13,10 @@ summary.json, each run's bag (with the evaluator's report.json) and its figures.
 DIR must be new, empty, or an earlier run of compare; a non-empty directory compare did
 not make is refused unless ``--force``. Re-run into its own run, compare replaces the runs
 of the controllers it runs only once every trial has completed, and puts them back if one
-fails (:mod:`pneumatic_eval.run_directory`). A figure that cannot be computed (e.g. max |e|
+fails or it is interrupted (:mod:`pneumatic_eval.run_directory`); summary.json keeps the
+entries of the earlier runs it does not replace (named under ``carried_over``, each with
+its own ``mode`` and ``duration_s``). summary.json and the runs it describes are replaced
+together: a signal waits until both are done. A figure that cannot be computed (e.g. max |e|
 after the first period of a trial shorter than that) is ``null`` in summary.json, with the
 reason under ``unavailable``, and ``n/a`` in the table.
 
@@ -22,19 +25,22 @@ figures could not be written; 2 bad options, configuration or --out; 3
 (:data:`EXIT_INCOMPLETE`) every trial ran but one has no I(e,u): a contract topic missing
 (the evaluator's ``missing_topics``) or no sample had both an error and a command;
 the warning names the trial and the topics, and summary.json holds it under ``warnings``
-and the trial's ``incomplete``; 130 interrupted (SIGINT, SIGTERM).
+and the trial's ``incomplete``; 130 interrupted (SIGINT, SIGTERM: at any moment; a second
+signal does not cut the clean-up short).
 
 ``--plant emulator`` (realtime only) runs the hardware path instead of plant_node:
 device_emulator (the model behind the UDP device protocol) and driver_node, with the same
 controller, reference and evaluator (docs/hardware.md).
 """
 import argparse
+import contextlib
 import json
 import math
 import os
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from pneumatic_plant.model import AxisParameters
@@ -68,9 +74,12 @@ def realtime_arguments(priority):
     return options(priority + 10), options(priority)
 
 
-def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim',
-              priority=0):
+def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: dict,
+              timeout: float, plant_kind: str = 'sim', priority: int = 0) -> dict:
     """Run one trial; returns the evaluator's report (dict). Raises RunError.
+
+    ``duration`` and ``timeout`` (the wall-clock limit of the run) in s; ``mode``
+    'lockstep' or 'realtime'; ``env`` the nodes' environment (:func:`ros_environment`).
 
     ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
     driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority, and
@@ -109,8 +118,11 @@ def run_trial(controller, out_dir, duration, mode, env, timeout, plant_kind='sim
                               file=sys.stderr)
                 # The emulator is the simulated path: the managed driver configures and
                 # activates itself (on a rig this stays off: docs/hardware.md).
+                # configure waits for the emulator's first frame: a slow start on a
+                # loaded machine must not fail the trial (the rig's default is 5 s).
                 plant = group.start('pneumatic_plant', 'driver_node', '--ros-args',
-                                    '-p', 'autostart:=true', *plant_rt)
+                                    '-p', 'autostart:=true', '-p', 'configure_timeout:=30.0',
+                                    *plant_rt)
             else:
                 plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                     '-p', 'clock_mode:=realtime', '-p', 'duration:=0.0',
@@ -165,7 +177,8 @@ def _available(value):
     return isinstance(value, (int, float)) and math.isfinite(value)
 
 
-def unavailable(metrics, missing_topics=(), topics=None):
+def unavailable(metrics: dict, missing_topics: Sequence[str] = (),
+                topics: dict | None = None) -> dict:
     """Why each figure of ``metrics`` (a report's, JSON: None where not computed) is missing.
 
     :param missing_topics: roles of the contract topics the evaluator found missing.
@@ -210,7 +223,7 @@ def unavailable(metrics, missing_topics=(), topics=None):
     return {key: reasons[key] for key in FIGURES if not _available(metrics.get(key))}
 
 
-def summary_entry(report, controller, mode):
+def summary_entry(report: dict, controller: str, mode: str) -> dict:
     """The summary.json object of one run, from the evaluator's report: its figures (None
     where not computed, the reason in ``unavailable``), the contract topics the evaluator
     found missing (``missing_topics``, roles), its ``warnings``, and ``incomplete``:
@@ -239,7 +252,7 @@ def summary_entry(report, controller, mode):
     return entry
 
 
-def format_table(summary):
+def format_table(summary: dict) -> str:
     """The comparison table as text: the paper's figures beside ours. A figure that could
     not be computed is shown as ``n/a [k]``, note k below the table giving the reason."""
     notes = {}
@@ -273,8 +286,9 @@ def format_table(summary):
     return '\n'.join(lines)
 
 
-def write_figures(out_dir, controllers):
-    """The paper's figures for each run and overlaid, through analyze (same core)."""
+def write_figures(out_dir: Path, controllers: list[str]) -> int:
+    """The paper's figures for each run and overlaid, through analyze (same core);
+    returns analyze's exit code."""
     from . import analyze
     bags = [out_dir / c / 'bag' for c in controllers]
     return analyze.main([*map(str, bags), '--plots', str(out_dir / 'figures'),
@@ -315,72 +329,196 @@ def parse_args(argv):
     return args
 
 
-def main(argv=None):
+def carried_over(out_dir: Path, rerun: list[str]) -> dict:
+    """The entries of the earlier summary.json in compare's own ``out_dir`` for the
+    controllers this invocation does not run, whose run ``DIR/<c>`` is on disk (a killed
+    compare's leftovers undone first: :func:`run_directory.recover`); each entry keeps its
+    own ``duration_s`` and ``mode``. Empty if there is no readable earlier summary.json."""
+    path = out_dir / 'summary.json'
+    try:
+        earlier = json.loads(path.read_text())['controllers']
+        if not isinstance(earlier, dict):
+            raise TypeError('"controllers" is not an object')
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f'compare: the earlier {path} is unreadable ({exc}); no earlier run is '
+              'carried over into the new one', file=sys.stderr)
+        return {}
+    return {c: entry for c, entry in earlier.items()
+            if c in CONTROLLERS and c not in rerun and isinstance(entry, dict)
+            and run_directory.recover(out_dir, c) and (out_dir / c / 'bag').is_dir()}
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Interrupts:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (compare's way out:
+    every node stopped, the directory made consistent), the first one only: a second
+    signal cannot cut that clean-up short. Inside :meth:`held` a signal waits until the
+    block ends. A signal ignored at start stays ignored; the handlers from before are put
+    back on exit.
+
+    (Python runs a signal's handler in the main thread whichever thread the signal came
+    to, so a flag the handler tests holds it back where blocking the signal with
+    ``pthread_sigmask`` would not: that blocks it for the calling thread only.)
+    """
+
+    def __init__(self):
+        self.stopping = False
+        self._held = 0
+        self._pending = False
+        self._before = {}
+
+    def _handle(self, signum, frame):
+        if self.stopping:
+            return
+        if self._held:
+            self._pending = True
+            return
+        self.stopping = True
+        raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def held(self):
+        """A block that SIGINT and SIGTERM do not interrupt: one that came meanwhile
+        raises KeyboardInterrupt when it ends."""
+        self._held += 1
+        try:
+            yield
+        finally:
+            self._held -= 1
+            if not self._held and self._pending and not self.stopping:
+                self.stopping = True
+                raise KeyboardInterrupt
+
+    def __enter__(self):
+        for signum in _STOP_SIGNALS:
+            before = signal.getsignal(signum)
+            if before is not signal.SIG_IGN:
+                self._before[signum] = signal.SIG_DFL if before is None else before
+                signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for signum, before in self._before.items():
+            signal.signal(signum, before)
+        return False
+
+
+def _abort(replacements: run_directory.Replacements, interrupts: _Interrupts) -> None:
+    """Put the earlier runs back (:meth:`run_directory.Replacements.abort`), not
+    interrupted; nothing to do once committed."""
+    with interrupts.held():
+        for note in replacements.abort():
+            print(f'compare: {note}', file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """compare's command line (module docstring); returns the exit code."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
     # SIGTERM ends the comparison like Ctrl-C: every node is stopped on the way out.
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    try:
-        axis = AxisParameters.from_parameters(load_parameters('plant_node'))
-    except ConfigError as exc:
-        print(f'compare: {exc}', file=sys.stderr)
-        return 2
-    out_dir = args.out
-    try:
-        own = run_directory.claim(out_dir, args.force)
-    except run_directory.OutputError as exc:
-        print(f'compare: {exc}', file=sys.stderr)
-        return 2
-    if not own:
-        print(f'compare: --force: writing into {out_dir}, which compare did not make',
-              file=sys.stderr)
+    with _Interrupts() as interrupts:
+        replacements = None
+        try:
+            try:
+                axis = AxisParameters.from_parameters(load_parameters('plant_node'))
+            except ConfigError as exc:
+                print(f'compare: {exc}', file=sys.stderr)
+                return 2
+            out_dir = args.out
+            try:
+                own = run_directory.claim(out_dir, args.force)
+            except run_directory.OutputError as exc:
+                print(f'compare: {exc}', file=sys.stderr)
+                return 2
+            if not own:
+                print(f'compare: --force: writing into {out_dir}, which compare did not make',
+                      file=sys.stderr)
+            earlier = carried_over(out_dir, args.controllers) if own else {}
+            replacements = run_directory.Replacements(out_dir)
+            summary = _run(args, axis, out_dir, replacements, interrupts)
+            if summary is None:
+                return 1
+            return _finish(args, out_dir, summary, earlier, replacements, interrupts)
+        except KeyboardInterrupt:
+            interrupts.stopping = True
+            print('compare: interrupted; all nodes stopped', file=sys.stderr)
+            if replacements is not None:
+                _abort(replacements, interrupts)
+            return 130
+
+
+def _run(args, axis, out_dir: Path, replacements, interrupts) -> dict | None:
+    """Every trial, one after another: the summary of the new runs, or None (the error
+    printed, the earlier runs put back) if one failed."""
     env = ros_environment()
     timeout = args.timeout or 60.0 + 20.0 * args.duration
     summary = {'paper': {c: paper.REPORTED[c] for c in args.controllers}, 'controllers': {},
                'assumptions': assumptions(axis, args.duration, args.mode)}
     summary['assumptions'].update(plant=args.plant, realtime_priority=args.priority)
-    replacements = run_directory.Replacements(out_dir)
     try:
         for controller in args.controllers:
             t0 = time.monotonic()
             print(f'compare: {controller} ({args.mode}, {args.duration:g} s, plant '
                   f'{args.plant}) ...', flush=True)
-            replacements.begin(controller)
+            with interrupts.held():
+                replacements.begin(controller)
             report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout,
                                args.plant, args.priority)
             summary['controllers'][controller] = summary_entry(report, controller, args.mode)
             summary['controllers'][controller]['wall_time_s'] = round(time.monotonic() - t0, 2)
-    except (RunError, KeyboardInterrupt) as exc:
-        interrupted = isinstance(exc, KeyboardInterrupt)
-        print('compare: interrupted; all nodes stopped' if interrupted else f'compare: {exc}',
-              file=sys.stderr)
-        for note in replacements.abort():
-            print(f'compare: {note}', file=sys.stderr)
-        return 130 if interrupted else 1
+    except RunError as exc:
+        print(f'compare: {exc}', file=sys.stderr)
+        _abort(replacements, interrupts)
+        return None
+    return summary
+
+
+def _merge(summary: dict, earlier: dict) -> None:
+    """Add the ``earlier`` entries (:func:`carried_over`) to ``summary``, in the earlier
+    run's order, the new runs in place of theirs; ``carried_over`` names them."""
+    new = summary['controllers']
+    order = list(dict.fromkeys([*earlier, *new]))
+    summary['controllers'] = {c: new[c] if c in new else earlier[c] for c in order}
+    summary['paper'] = {c: paper.REPORTED[c] for c in order}
+    summary['carried_over'] = list(earlier)
+
+
+def _finish(args, out_dir: Path, summary: dict, earlier: dict, replacements,
+            interrupts) -> int:
+    """Write summary.json and commit the new runs (together, not interrupted), then the
+    table and the figures; returns the exit code."""
+    _merge(summary, earlier)
     entries = summary['controllers']
-    summary['warnings'] = ([e['incomplete'] for e in entries.values() if e['incomplete']]
-                           + [f'{c}: {w}' for c, e in entries.items() for w in e['warnings']])
+    summary['warnings'] = ([e['incomplete'] for e in entries.values() if e.get('incomplete')]
+                           + [f'{c}: {w}' for c, e in entries.items()
+                              for w in e.get('warnings') or []])
     path = out_dir / 'summary.json'
-    try:
-        path.with_suffix('.tmp').write_text(json.dumps(summary, indent=2) + '\n')
-        path.with_suffix('.tmp').replace(path)
-    except OSError as exc:
-        print(f'compare: cannot write {path}: {exc.strerror}', file=sys.stderr)
-        for note in replacements.abort():
-            print(f'compare: {note}', file=sys.stderr)
-        return 1
-    replacements.commit()
+    with interrupts.held():
+        try:
+            path.with_suffix('.tmp').write_text(json.dumps(summary, indent=2) + '\n')
+            path.with_suffix('.tmp').replace(path)
+        except OSError as exc:
+            print(f'compare: cannot write {path}: {exc.strerror}', file=sys.stderr)
+            for note in replacements.abort():
+                print(f'compare: {note}', file=sys.stderr)
+            return 1
+        replacements.commit()
     print(format_table(summary))
     for warning in summary['warnings']:
         print(f'compare: WARNING: {warning}', file=sys.stderr)
     # An incomplete trial's bag may lack a topic the figures need: figures of the others.
-    complete = [c for c in args.controllers if not entries[c]['incomplete']]
+    complete = [c for c, e in entries.items() if not e.get('incomplete')]
     if complete and write_figures(out_dir, complete) != 0:
         print('compare: figures could not be written (see above)', file=sys.stderr)
         return 1
     print(f'compare: summary.json, bags and figures in {out_dir}')
-    if len(complete) < len(args.controllers):
+    if len(complete) < len(entries):
         print(f'compare: no figures of the incomplete trial(s) '
-              f'{", ".join(c for c in args.controllers if c not in complete)}', file=sys.stderr)
+              f'{", ".join(c for c in entries if c not in complete)}', file=sys.stderr)
+    if any(entries[c].get('incomplete') for c in args.controllers):
         print(f'compare: exit {EXIT_INCOMPLETE}: a trial has no I(e,u) (see the warnings '
               'above and summary.json)', file=sys.stderr)
         return EXIT_INCOMPLETE

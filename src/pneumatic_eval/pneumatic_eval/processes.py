@@ -5,19 +5,19 @@ start the installed executables themselves: found through the ament index like
 ``ros2 run`` (``<prefix>/lib/<package>/<executable>``), each with its own log file, and
 stopped together, SIGINT first and SIGKILL after a grace period, whatever happens. A node
 process gets SIGTERM when the process that started it dies, however it dies (kill -9
-included: Linux's parent-death signal), so no node outlives ``compare`` or ``bench``.
+included: Linux's parent-death signal), so no node outlives ``compare`` or ``bench``: its
+environment names the starter (``PNEUMATIC_PARENT_PID``) and the node arms the signal
+itself (:func:`pneumatic_plant.stop_signals.arm_parent_death`, from ``take_over``), so
+no code runs in the child between fork and exec. The signal comes when the *thread* that
+started the node ends: start nodes from a thread that outlives them (the main thread).
 """
-import ctypes
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
-_PR_SET_PDEATHSIG = 1
-# Loaded here, not in the child between fork and exec (no dlopen there).
-_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
+from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE
 
 
 def executable(package, name):
@@ -44,21 +44,12 @@ def ros_environment(domain=None, base=None):
     return env
 
 
-def _stop_with_parent(parent_pid):
-    """The child's pre-exec step: SIGTERM when the parent dies (also if it already has)."""
-    def arm():
-        if _LIBC is not None:
-            _LIBC.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-        if os.getppid() != parent_pid:
-            os.kill(os.getpid(), signal.SIGTERM)
-    return arm
-
-
 class NodeProcess:
     """One node process, its stdout and stderr in ``log_path``.
 
     :param command: argv (use :func:`executable` for the first element).
-    :param env: environment (see :func:`ros_environment`).
+    :param env: environment (see :func:`ros_environment`; None: this process's), with
+        :data:`PARENT_PID_VARIABLE` added: the node stops when this process dies.
     :param log_path: file for the process's output.
     """
 
@@ -67,11 +58,12 @@ class NodeProcess:
         self.name = Path(self.command[0]).name
         self.log_path = Path(log_path)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        env = dict(os.environ if env is None else env)
+        env[PARENT_PID_VARIABLE] = str(os.getpid())
         self._log = open(self.log_path, 'w')
         self.process = subprocess.Popen(self.command, env=env, stdout=self._log,
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                        start_new_session=True,
-                                        preexec_fn=_stop_with_parent(os.getpid()))
+                                        start_new_session=True)
 
     @property
     def pid(self):

@@ -8,11 +8,13 @@ is kept until the new one is complete (ROS-free).
   a controller's earlier run ``DIR/<c>`` is moved to ``DIR/<c>.previous`` before its new
   trial starts and removed only when every trial of the invocation has completed
   (:meth:`Replacements.commit`). If the invocation does not complete (a node failed,
-  Ctrl-C), every earlier run is moved back and the attempt that took its place goes to
-  ``DIR/<c>.incomplete`` (:meth:`Replacements.abort`), so the directory holds the earlier
-  runs and the earlier summary.json again.
+  Ctrl-C), every earlier run is moved back and every attempt of the invocation goes to
+  ``DIR/<c>.incomplete`` (:meth:`Replacements.abort`), also where there was no earlier
+  run, so the directory holds the earlier runs and the earlier summary.json again, and
+  ``DIR/<c>`` is only ever a complete run.
 * A ``DIR/<c>.previous`` left by a compare that was killed is the last complete run: it
-  is kept, and the killed attempt in ``DIR/<c>`` is what goes to ``DIR/<c>.incomplete``.
+  is kept, and the killed attempt in ``DIR/<c>`` is what goes to ``DIR/<c>.incomplete``
+  (when the run is replaced, :meth:`Replacements.begin`, or kept, :func:`recover`).
 """
 import json
 import os
@@ -94,28 +96,33 @@ class Replacements:
 
     def commit(self) -> None:
         """Every trial completed: remove the earlier runs that were replaced."""
-        for name in self._started:
-            _remove(self.directory / (name + PREVIOUS))
-        self._started = []
+        while self._started:
+            _remove(self.directory / (self._started[-1] + PREVIOUS))
+            self._started.pop()
 
-    def abort(self) -> list:
-        """The invocation did not complete: put every earlier run back.
+    def abort(self) -> list[str]:
+        """The invocation did not complete: put every earlier run back, and move each
+        attempt to ``DIR/<name>.incomplete``. Nothing to do after :meth:`commit`; a run is
+        forgotten only once it is handled, so a second call finishes an interrupted one.
 
-        :returns: one line per run put back, naming where this attempt's files went.
+        :returns: one line per run, naming where the earlier run and this attempt are.
         """
         notes = []
-        for name in reversed(self._started):
+        while self._started:
+            name = self._started[-1]
             run, previous = self.directory / name, self.directory / (name + PREVIOUS)
-            if not previous.exists():
-                continue            # no earlier run: the attempt stays in DIR/<name>
             incomplete = self.directory / (name + INCOMPLETE)
             attempt = run.exists() or run.is_symlink()
             if attempt:
                 self._move(run, incomplete)
-            previous.rename(run)
-            notes.append(f'the earlier {name} run is kept in {run}'
-                         + (f'; this attempt is in {incomplete}' if attempt else ''))
-        self._started = []
+            there = f'this attempt is in {incomplete}'
+            if previous.exists():
+                previous.rename(run)
+                notes.append(f'the earlier {name} run is kept in {run}'
+                             + (f'; {there}' if attempt else ''))
+            elif attempt:
+                notes.append(f'no earlier {name} run; {there}')
+            self._started.pop()
         return notes
 
     @staticmethod
@@ -123,3 +130,19 @@ class Replacements:
         """Move ``source`` to ``target``, replacing an earlier attempt there."""
         _remove(target)
         source.rename(target)
+
+
+def recover(directory: Path, name: str) -> bool:
+    """Undo what a killed compare left of the run ``DIR/<name>`` it was replacing, for a
+    run this invocation keeps: the last complete run comes back from ``<name>.previous``,
+    the killed attempt goes to ``<name>.incomplete``.
+
+    :returns: True if ``DIR/<name>`` is a complete run afterwards (it exists).
+    """
+    directory = Path(directory)
+    run, previous = directory / name, directory / (name + PREVIOUS)
+    if previous.exists():
+        if run.exists() or run.is_symlink():
+            Replacements._move(run, directory / (name + INCOMPLETE))
+        previous.rename(run)
+    return run.is_dir()

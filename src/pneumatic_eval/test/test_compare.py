@@ -7,6 +7,8 @@ directory with report.json) and returns the report; the reports' metrics come fr
 evaluator makes them (NaN as null).
 """
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -120,12 +122,51 @@ def test_a_rerun_replaces_only_the_runs_it_makes(monkeypatch, tmp_path, figures)
     out = tmp_path / 'run'
     assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
     pid_files = {p: p.read_bytes() for p in (out / 'pid').rglob('*') if p.is_file()}
+    before = json.loads((out / 'summary.json').read_text())
     assert run(monkeypatch, out, '--controllers', 'fl', trials=FakeTrials(tag='second')) == 0
     assert {p: p.read_bytes() for p in (out / 'pid').rglob('*') if p.is_file()} == pid_files
     assert (out / 'fl' / 'logs' / 'fl_node.log').read_text() == 'second\n'
     assert sorted(p.name for p in out.iterdir()) == [
         run_directory.MARKER, 'fl', 'pid', 'summary.json']
-    assert list(json.loads((out / 'summary.json').read_text())['controllers']) == ['fl']
+    # summary.json still describes the pid run it did not replace, as the first run wrote it
+    first, second = before['controllers'], json.loads((out / 'summary.json').read_text())
+    assert list(second['controllers']) == ['pid', 'fl']
+    assert second['controllers']['pid'] == first['pid']
+    assert second['paper']['pid'] == before['paper']['pid']
+    assert second['carried_over'] == ['pid']
+    assert figures[-1] == ['pid', 'fl']         # the overlay keeps the run it did not replace
+
+
+def test_a_rerun_carries_over_only_runs_still_on_disk(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl,smc') == 0
+    run_directory._remove(out / 'smc')          # the user removed it by hand
+    assert run(monkeypatch, out, '--controllers', 'fl') == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert list(summary['controllers']) == ['pid', 'fl'] and summary['carried_over'] == ['pid']
+
+
+def test_a_rerun_carries_over_the_complete_run_a_killed_compare_was_replacing(
+        monkeypatch, tmp_path, figures):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    (out / 'pid').rename(out / 'pid.previous')           # a pid re-run killed with kill -9
+    (out / 'pid' / 'logs').mkdir(parents=True)
+    (out / 'pid' / 'logs' / 'pid_node.log').write_text('killed\n')
+    assert run(monkeypatch, out, '--controllers', 'fl') == 0
+    summary = consistent(out)
+    assert summary['carried_over'] == ['pid']
+    assert (out / 'pid' / 'logs' / 'pid_node.log').read_text() == 'first\n'
+    assert (out / 'pid.incomplete' / 'logs' / 'pid_node.log').read_text() == 'killed\n'
+
+
+def test_a_forced_rerun_does_not_read_a_users_summary(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'mine'
+    (out / 'pid' / 'bag').mkdir(parents=True)
+    (out / 'summary.json').write_text('my notes\n')
+    assert run(monkeypatch, out, '--controllers', 'fl', '--force') == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert list(summary['controllers']) == ['fl'] and summary['carried_over'] == []
 
 
 def test_a_failed_rerun_destroys_nothing(monkeypatch, tmp_path, figures, capsys):
@@ -144,6 +185,124 @@ def test_a_failed_rerun_destroys_nothing(monkeypatch, tmp_path, figures, capsys)
     assert after == before
     assert (out / 'fl.incomplete' / 'logs' / 'fl_node.log').read_text() == 'second\n'
     assert (out / 'pid.incomplete' / 'bag' / 'report.json').is_file()
+
+
+def test_a_failed_first_run_leaves_its_attempts_as_incomplete(monkeypatch, tmp_path, figures,
+                                                              capsys):
+    out = tmp_path / 'run'
+    trials = FakeTrials(fail='fl')
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=trials) == 1
+    assert sorted(p.name for p in out.iterdir()) == [
+        run_directory.MARKER, 'fl.incomplete', 'pid.incomplete']
+    assert (out / 'fl.incomplete' / 'logs' / 'fl_node.log').read_text() == 'run\n'
+    err = capsys.readouterr().err
+    assert f'no earlier fl run; this attempt is in {out / "fl.incomplete"}' in err
+    # the next run starts as on a new directory: nothing of the failed one is taken as a run
+    assert run(monkeypatch, out, '--controllers', 'fl') == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert list(summary['controllers']) == ['fl']
+
+
+def consistent(out):
+    """The run directory after a compare ended: no run waiting in <c>.previous, and every
+    run summary.json describes has its bag."""
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.endswith(run_directory.PREVIOUS)], names
+    summary = json.loads((out / 'summary.json').read_text())
+    for entry in summary['controllers'].values():
+        assert (out / entry['bag'] / 'report.json').is_file()
+    return summary
+
+
+@pytest.mark.parametrize('where', ['write_figures', 'format_table'])
+def test_an_interrupt_after_the_trials_exits_130_with_the_directory_consistent(
+        monkeypatch, tmp_path, figures, capsys, where):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    capsys.readouterr()
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(compare, where, interrupted)
+    assert run(monkeypatch, out, '--controllers', 'fl', trials=FakeTrials(tag='second')) == 130
+    assert 'compare: interrupted' in capsys.readouterr().err
+    summary = consistent(out)      # the new run is committed: summary.json describes it
+    assert list(summary['controllers']) == ['pid', 'fl']
+    assert (out / 'fl' / 'logs' / 'fl_node.log').read_text() == 'second\n'
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_commit_waits_until_it_is_done(monkeypatch, tmp_path, figures,
+                                                         capsys, sig):
+    out = tmp_path / 'run'
+    handler = signal.getsignal(sig)
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    commit = run_directory.Replacements.commit
+
+    def signalled_commit(self):
+        os.kill(os.getpid(), sig)           # between the summary's replacement and the commit
+        commit(self)
+    monkeypatch.setattr(run_directory.Replacements, 'commit', signalled_commit)
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='second')) \
+        == 130
+    summary = consistent(out)
+    assert list(summary['controllers']) == ['pid', 'fl'] and summary['carried_over'] == []
+    assert (out / 'fl' / 'logs' / 'fl_node.log').read_text() == 'second\n'
+    assert signal.getsignal(sig) is handler        # main() put the handler back
+
+
+def test_an_interrupted_trial_puts_the_earlier_runs_back(monkeypatch, tmp_path, figures):
+    out = tmp_path / 'run'
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=FakeTrials(tag='first')) == 0
+    before = {p: p.read_bytes() for p in out.rglob('*') if p.is_file()}
+
+    class Interrupted(FakeTrials):
+        def __call__(self, controller, *args, **kwargs):
+            if controller == 'fl':
+                raise KeyboardInterrupt
+            return super().__call__(controller, *args, **kwargs)
+    assert run(monkeypatch, out, '--controllers', 'pid,fl', trials=Interrupted(tag='x')) == 130
+    after = {p: p.read_bytes() for p in out.rglob('*') if p.is_file()
+             if not p.relative_to(out).parts[0].endswith(run_directory.INCOMPLETE)}
+    assert after == before
+
+
+def test_the_emulator_path_gives_the_driver_time_to_configure(monkeypatch, tmp_path):
+    started = []
+
+    class Process:
+        def __init__(self, name):
+            self.name, self.pid, self.log_path = name, 0, tmp_path / f'{name}.log'
+
+        def poll(self):
+            return 0
+
+    class Group:
+        def __init__(self, env, logs):
+            self.processes = []
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def start(self, package, name, *args):
+            started.append((name, list(args)))
+            self.processes.append(Process(name))
+            return self.processes[-1]
+
+    def finished(processes, timeout):
+        bag = tmp_path / 'fl' / 'bag'
+        bag.mkdir(parents=True)
+        (bag / compare.REPORT_NAME).write_text(json.dumps(report()))
+        return processes[0]                             # the evaluator
+    monkeypatch.setattr(compare, 'ProcessGroup', Group)
+    monkeypatch.setattr(compare, 'wait_any', finished)
+    compare.run_trial('fl', tmp_path, 5.0, 'realtime', {}, 60.0, plant_kind='emulator')
+    driver = dict(started)['driver_node']
+    assert driver[driver.index('autostart:=true') - 1] == '-p'
+    assert driver[driver.index('configure_timeout:=30.0') - 1] == '-p'
 
 
 def test_a_killed_compare_leaves_the_last_complete_run(tmp_path):

@@ -12,9 +12,13 @@ signals while it runs change nothing, so a second Ctrl-C cannot cut the clean-up
 A signal ignored when the process started (SIG_IGN, as a shell sets SIGINT for a
 background job) stays ignored, as Python itself does for SIGINT.
 """
+import ctypes
 import os
 import signal
+import sys
 import threading
+
+_PR_SET_PDEATHSIG = 1
 
 #: The signals that request a stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -79,7 +83,8 @@ def take_over() -> StopRequest:
     Python runs a signal's handler in the main thread, and only between two bytecodes, so
     not while that thread waits in C (an executor's wait). The handler is therefore also
     woken through ``signal.set_wakeup_fd``: a daemon thread reads the signal number and
-    calls :meth:`StopRequest.request`, whose wakers end such a wait.
+    calls :meth:`StopRequest.request`, whose wakers end such a wait. A process started by
+    ``pneumatic_eval.processes`` also stops when its starter dies (:func:`arm_parent_death`).
     """
     global _request
     if _request is not None:
@@ -101,7 +106,26 @@ def take_over() -> StopRequest:
 
     threading.Thread(target=watch, name='stop_signals', daemon=True).start()
     _request = request
+    arm_parent_death(request)
     return request
+
+
+#: The environment variable by which a starter (pneumatic_eval.processes) asks its child to
+#: stop when the starter dies: the starter's pid.
+PARENT_PID_VARIABLE = 'PNEUMATIC_PARENT_PID'
+
+
+def arm_parent_death(request: StopRequest) -> None:
+    """If :data:`PARENT_PID_VARIABLE` is set (and consumed: not passed on): SIGTERM, so
+    a stop request, when the thread that started this process dies (Linux's
+    PR_SET_PDEATHSIG); a stop request at once if the parent is already gone."""
+    value = os.environ.pop(PARENT_PID_VARIABLE, None)
+    if not value or not value.isdigit():
+        return
+    if sys.platform.startswith('linux'):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != int(value):
+        request.request(signal.SIGTERM)
 
 
 def stop_request():

@@ -2,6 +2,7 @@
 
 Each case runs in a child process (the handlers are process-wide; pytest keeps its own).
 """
+import os
 import signal
 import subprocess
 import sys
@@ -52,3 +53,27 @@ def test_a_signal_ignored_at_start_stays_ignored():
     assert process.stdout.readline() == 'stopped by SIGTERM\n'
     out, _ = process.communicate('\n', timeout=30)
     assert out == 'clean-up done\n' and process.returncode == 0
+
+
+ORPHAN = textwrap.dedent('''
+    import os
+    from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE, take_over
+    request = take_over()
+    print(request.signal.name if request.requested else None,
+          os.environ.get(PARENT_PID_VARIABLE), flush=True)
+''')
+
+
+@pytest.mark.parametrize('parent', ['ours', 'gone', 'unset'])
+def test_a_process_whose_starter_is_already_gone_stops_at_once(parent):
+    """The starter named in PNEUMATIC_PARENT_PID is not the parent (it died before the
+    child armed the parent-death signal; the child was adopted): a stop request at once.
+    The variable is consumed either way (a node's own children are not told of it)."""
+    env = dict(os.environ)
+    env.pop('PNEUMATIC_PARENT_PID', None)
+    if parent != 'unset':      # 'gone': pid 1, the init process, not the child's parent
+        env['PNEUMATIC_PARENT_PID'] = str(os.getpid() if parent == 'ours' else 1)
+    out = subprocess.run([sys.executable, '-c', ORPHAN], env=env, capture_output=True,
+                         text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == ('SIGTERM None\n' if parent == 'gone' else 'None None\n')
