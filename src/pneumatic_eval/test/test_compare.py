@@ -13,7 +13,7 @@ import signal
 import numpy as np
 import pytest
 
-from pneumatic_eval import compare, metrics, run_directory
+from pneumatic_eval import compare, compare_summary, metrics, run_directory
 from pneumatic_eval.analyze import finite
 
 TOPICS = {'state': '/state', 'pressure_1': '/chamber_1/pressure',
@@ -379,19 +379,19 @@ def test_a_trial_without_commands_is_reported_loudly(monkeypatch, tmp_path, figu
 def test_every_figure_missing_is_explained():
     m = finite(metrics.trial_metrics(np.array([1], dtype=np.int64), [0.1], [np.nan], [np.nan],
                                      1e-7, 10.0).as_dict())
-    reasons = compare.unavailable(m)
-    assert set(reasons) == set(compare.FIGURES)
+    reasons = compare_summary.unavailable(m)
+    assert set(reasons) == set(compare_summary.FIGURES)
     assert set(reasons.values()) == {'1 state sample(s): too few for a figure'}
     summary = {'paper': {'pid': compare.paper.REPORTED['pid']},
-               'controllers': {'pid': compare.summary_entry({'metrics': m}, 'pid', 'lockstep')}}
-    table = compare.format_table(summary)
+               'controllers': {'pid': compare_summary.summary_entry({'metrics': m}, 'pid', 'lockstep')}}
+    table = compare_summary.format_table(summary)
     assert table.count('n/a [1]') == 4 and 'ranking by I(e,u): none' in table
 
 
 def test_a_missing_pressure_topic_is_named_as_the_reason():
     full = report()
     full['metrics']['I_eu'] = None              # the evaluator withholds the index
-    entry = compare.summary_entry(dict(full, missing_topics=['pressure_2'], warnings=[]),
+    entry = compare_summary.summary_entry(dict(full, missing_topics=['pressure_2'], warnings=[]),
                                   'smc', 'lockstep')
     assert entry['unavailable'] == {
         'I_eu': "/chamber_2/pressure missing (the evaluator's warnings say why)"}
