@@ -16,12 +16,22 @@ import ctypes
 import os
 import signal
 import sys
+import sys
 import threading
+from typing import Callable, Optional
 
 _PR_SET_PDEATHSIG = 1
 
 #: The signals that request a stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _call(wake: Callable[[], None]) -> None:
+    """``wake()``; an error in one waker is reported in one line and the others still run."""
+    try:
+        wake()
+    except Exception as exc:  # noqa: BLE001 - a waker must not end the stop
+        print(f'[WARN] stop_signals: a waker failed: {exc!r}', file=sys.stderr, flush=True)
 
 
 class StopRequest:
@@ -44,7 +54,7 @@ class StopRequest:
         if self.signal is None:
             self.signal = signum
 
-    def request(self, signum=signal.SIGTERM):
+    def request(self, signum: int = signal.SIGTERM) -> None:
         """Request the stop (as a signal does) and call every waker once; thread-safe,
         not for a signal handler."""
         self._mark(signum)
@@ -54,18 +64,18 @@ class StopRequest:
             self._woken = True
             wakers = list(self._wakers)
             for wake in wakers:
-                wake()
+                _call(wake)
 
-    def add_waker(self, wake):
+    def add_waker(self, wake: Callable[[], None]) -> None:
         """Call ``wake()`` (from another thread) when the stop is requested; at once if it
         already was."""
         with self._lock:
             self._wakers.append(wake)
             if not self._woken:
                 return
-        wake()
+        _call(wake)
 
-    def remove_waker(self, wake):
+    def remove_waker(self, wake: Callable[[], None]) -> None:
         """No call of ``wake`` happens after this returns (call it before destroying what
         ``wake`` touches)."""
         with self._lock:
@@ -128,6 +138,6 @@ def arm_parent_death(request: StopRequest) -> None:
         request.request(signal.SIGTERM)
 
 
-def stop_request():
+def stop_request() -> Optional[StopRequest]:
     """The process's StopRequest once :func:`take_over` ran, else None."""
     return _request
