@@ -186,6 +186,39 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
     assert 0.0 < report['metrics']['I_eu'] < 0.1
 
 
+def test_in_lockstep_the_recorder_subscribes_to_state_only_once_it_hears_the_rest(ros,
+                                                                                  launch,
+                                                                                  tmp_path):
+    """The lockstep plant starts when its state has lockstep_subscribers readers, and the
+    reference of t = 0 and the first commands are not sent again once time moves on: a
+    recorder whose reference subscription matched after the controller's (a busy
+    machine) lost the first 50 ms of reference, and make demo's SMC index changed
+    (2.0932e-03 instead of 2.6023e-03). In lockstep the recorder subscribes to state only
+    once the pressures, commands, reference and /clock each have a matched publisher."""
+    bag = tmp_path / 'gated'
+    evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                       '-p', 'use_sim_time:=true')
+    qos = interfaces.sample_publisher_qos()
+    node = ros.node
+    from rosgraph_msgs.msg import Clock
+    state_pub = node.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+    others = [node.create_publisher(FluidPressure, topic, qos)
+              for topic in interfaces.PRESSURE_TOPICS]
+    others.append(node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos))
+    others.append(node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
+                                        interfaces.clock_publisher_qos()))
+    # Every stream but the reference is heard: the recorder must not take state yet.
+    assert ros.spin_until(lambda: all(p.get_subscription_count() for p in others), 30), \
+        evaluator.output()
+    assert state_pub.get_subscription_count() == 0
+    reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
+                                          interfaces.reference_qos())
+    assert ros.spin_until(lambda: state_pub.get_subscription_count() == 1, 30), \
+        evaluator.output()
+    assert reference_pub.get_subscription_count() == 1
+    assert evaluator.stop(signal.SIGTERM) == 0, evaluator.output()
+
+
 def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
     bag = tmp_path / 'realtime'
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}')

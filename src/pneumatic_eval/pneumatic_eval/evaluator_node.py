@@ -78,6 +78,9 @@ RECEIVE_ORDER_WINDOW_NS = 5_000_000
 #: The streams besides the state that I(e, u) needs; in realtime the trial's duration counts
 #: from the first sample at which each has arrived (the pressures come with the state).
 INDEX_ROLES = ('command', 'reference')
+#: Lockstep: the streams whose publishers the recorder must have matched before it
+#: subscribes to state (and so lets the plant start).
+LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
 #: s: the longest take_period accepted (a tenth of what the histories hold at 1 kHz).
 MAX_TAKE_PERIOD = 1.0
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
@@ -185,13 +188,15 @@ class EvaluatorNode(Node):
         self._next_evaluation = 0.0
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
-        qos = interfaces.recorder_subscriber_qos()
-        self._recorded = {role: PolledSubscription(self, msg_type, topic, qos)
-                          for role, (topic, msg_type, _) in STREAMS.items()}
-        self._topics = {role: sub.topic_name for role, sub in self._recorded.items()}
+        self._sim_time = self.get_clock().ros_time_is_active
+        self._recorded, self._topics = {}, {}
+        for role in STREAMS:
+            if not (role == 'state' and self._sim_time):
+                self._subscribe(role)
+        # Lockstep: state is subscribed last (:meth:`_subscribe_state_when_matched`).
+        self._gate_since = time.monotonic()
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
-        self._sim_time = self.get_clock().ros_time_is_active
         self._sim_now_ns = None         # the last /clock taken (simulated time)
         self._held = []                 # (receive time, role, bytes) for the next take
         self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
@@ -203,6 +208,28 @@ class EvaluatorNode(Node):
         self.settings = settings
 
     # -- recording -------------------------------------------------------------------
+    def _subscribe(self, role):
+        topic, msg_type, _ = STREAMS[role]
+        sub = PolledSubscription(self, msg_type, topic, interfaces.recorder_subscriber_qos())
+        self._recorded[role], self._topics[role] = sub, sub.topic_name
+
+    def _subscribe_state_when_matched(self):
+        """Lockstep: subscribe to ``state`` once every stream of LOCKSTEP_FIRST_ROLES has a
+        matched publisher (or after ``end_timeout`` s, warning which has none).
+
+        The lockstep plant starts when ``lockstep_subscribers`` readers of state have
+        matched, and the reference and the first commands are not sent again once time
+        moves on: subscribed last, the recorder lets the trial start only when it can
+        receive them, so that what it records does not depend on how fast discovery ran."""
+        unmatched = [self._topics[role] for role in LOCKSTEP_FIRST_ROLES
+                     if self._recorded[role].publisher_count() == 0] if self._sim_time else []
+        if unmatched and time.monotonic() - self._gate_since < self.settings.end_timeout:
+            return
+        if unmatched:
+            self.get_logger().warn(f'no publisher of {", ".join(unmatched)} after '
+                                   f'{self.settings.end_timeout:g} s: subscribing to state anyway')
+        self._subscribe('state')
+
     def _channel(self, role):
         if role not in self._channels:
             topic = self._topics[role]
@@ -355,6 +382,8 @@ class EvaluatorNode(Node):
         return limit if stamp >= limit else None
 
     def _on_housekeeping(self):
+        if 'state' not in self._recorded:
+            self._subscribe_state_when_matched()
         self._sim_time = self.get_clock().ros_time_is_active
         self._check_end()
 

@@ -55,6 +55,11 @@ class PolledSubscription:
                 into.append((got[1].get('received_timestamp') or time.time_ns(), tag, got[0]))
                 count += 1
 
+    def publisher_count(self) -> int:
+        """Publishers matched to this subscription (the reader's side of discovery)."""
+        with self._handle:
+            return self._handle.get_publisher_count()
+
     def destroy(self):
         for handler in self._event_handlers:
             self._node.remove_waitable(handler)
