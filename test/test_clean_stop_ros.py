@@ -12,24 +12,29 @@ The seed is printed (set CLEAN_STOP_SEED to repeat a run).
 * the simulation: plant_node, reference_node, a controller (pid, fl and smc in turn) and
   evaluator_node together, realtime and lockstep in turn, ROUNDS rounds, each in a domain
   of its own, LANES rounds at a time;
-* the hardware path: driver_node (autostart) against device_emulator through a recording
-  relay, with reference_node and smc_node answering its samples, ROUNDS drivers (timeouts
-  wide enough that a loaded machine does not trip them: the stop is what is tested);
+* the controllers: pid_node, fl_node and smc_node CONTROLLER_ROUNDS times each (their
+  rounds run at once, CONTROLLER_LANES of each) beside one plant_node and reference_node,
+  which are stopped last;
+* the hardware path: driver_node (autostart) against device_emulator through the recording
+  relay of test/udp_relay.py, with reference_node and smc_node answering its samples,
+  ROUNDS drivers, DRIVER_LANES at once, each lane in a domain of its own (timeouts wide
+  enough that a loaded machine does not trip them: the stop is what is tested). Every odd
+  round is signalled within DRIVEN_WINDOW s of the driver's first non-zero command frame
+  (an event of the relay), so that the check of the last frame (0 V, disabled) always
+  follows a driven valve, whatever the load;
 * device_emulator on its own (a plain process), ROUNDS times.
 """
 import os
 import random
-import select
 import signal
 import socket
-import threading
 import time
 
 import pytest
 from mcap.reader import make_reader
 
-from pneumatic_plant import device_protocol as protocol
 from ros_harness import NodeProcess, acquire_domain
+from udp_relay import UdpRelay
 
 pytestmark = pytest.mark.ros
 
@@ -37,6 +42,12 @@ ROUNDS = 20
 LANES = 2                 # simulation rounds running at once, each in its own domain
 WINDOW = 3.0              # s after the signal take-over within which the signal comes
 DRIVER_WINDOW = 5.0       # s, the same for the driver (configure and activate come first)
+DRIVEN_WINDOW = 0.5       # s after the driver's first non-zero command frame (odd rounds)
+DRIVEN_TIMEOUT = 60.0     # s from the take-over for that frame
+DRIVER_STALE_TIMEOUT = 10.0   # s: far above a stall of a loaded machine (the stop is tested)
+CONTROLLER_ROUNDS = 20    # stops of each controller beside one plant_node + reference_node
+CONTROLLER_LANES = 2      # processes of each controller running at once
+DRIVER_LANES = 2          # drivers running at once, each with its own emulator and domain
 READY_TIMEOUT = 90.0      # s for a process to take over SIGTERM on a busy machine
 STOP_TIMEOUT = 30.0       # s for a process to exit after its signal
 FORBIDDEN = ('Traceback', 'FATAL', 'Error')
@@ -58,11 +69,13 @@ def catches_sigterm(pid):
 
 
 class Stop:
-    """One process, to be signalled ``delay`` s after it took over SIGTERM."""
+    """One process, to be signalled ``delay`` s after it took over SIGTERM, or (with
+    ``armed``, a callable) after ``armed()`` first returns true once it has."""
 
-    def __init__(self, process, sig, delay, label):
+    def __init__(self, process, sig, delay, label, armed=None, arm_timeout=60.0):
         self.process, self.sig, self.delay, self.label = process, sig, delay, label
-        self.ready_at = self.signalled_at = None
+        self.armed, self.arm_timeout = armed, arm_timeout
+        self.ready_at = self.armed_at = self.signalled_at = None
         self.started_at = time.monotonic()
         self.problem = None
 
@@ -80,8 +93,16 @@ class Stop:
                 self.process.stop(signal.SIGKILL)
                 return True
             return False
+        if self.armed_at is None:
+            if self.armed is None or self.armed():
+                self.armed_at = now
+            elif now - self.ready_at > self.arm_timeout:
+                self.problem = f'not armed within {self.arm_timeout:g} s of the take-over'
+                self.process.stop(signal.SIGKILL)
+                return True
+            return False
         if self.signalled_at is None:
-            if now >= self.ready_at + self.delay:
+            if now >= self.armed_at + self.delay:
                 self.process.process.send_signal(self.sig)
                 self.signalled_at = now
             return False
@@ -101,7 +122,8 @@ class Stop:
         bad = [line for line in output.splitlines() if any(w in line for w in FORBIDDEN)]
         if bad:
             problems.append('printed: ' + ' / '.join(bad[:6]))
-        return [f'{self.label} ({self.sig.name} {self.delay:.2f} s after take-over): {p}'
+        after = 'take-over' if self.armed is None else 'armed'
+        return [f'{self.label} ({self.sig.name} {self.delay:.2f} s after {after}): {p}'
                 for p in problems], output
 
 
@@ -191,6 +213,50 @@ def start_simulation_round(k, domain, directory, rng):
     return k, stops, bag
 
 
+def test_controllers_stop_cleanly_at_any_moment(ros_domain, tmp_path):
+    """Each controller CONTROLLER_ROUNDS times beside one plant_node (realtime, 250 Hz)
+    and reference_node, CONTROLLER_LANES of each at once; then the plant and the reference."""
+    rng = random.Random(SEED + 1)
+    shared = [NodeProcess('pneumatic_plant', 'plant_node',
+                          ['--ros-args', '-p', 'clock_mode:=realtime', '-p', 'rate_hz:=250.0'],
+                          ros_domain, tmp_path),
+              NodeProcess('pneumatic_controllers', 'reference_node', ['--ros-args'],
+                          ros_domain, tmp_path)]
+    pending = [(name, k) for k in range(CONTROLLER_ROUNDS) for name in CONTROLLERS]
+    failures, active, moments = [], [], 0
+    try:
+        while pending or active:
+            for name in CONTROLLERS:
+                running_now = sum(1 for s in active if s.process.name == name)
+                for _ in range(CONTROLLER_LANES - running_now):
+                    k = next((k for n, k in pending if n == name), None)
+                    if k is None:
+                        break
+                    pending.remove((name, k))
+                    process = NodeProcess('pneumatic_controllers', name, ['--ros-args'],
+                                          ros_domain, tmp_path)
+                    stop = Stop(process, signal_for(k), rng.uniform(0.0, WINDOW),
+                                f'{name} {k}')
+                    active.append(stop)
+            now = time.monotonic()
+            for stop in [s for s in active if s.step(now)]:
+                active.remove(stop)
+                failures += stop.check()[0]
+                moments += 1
+            time.sleep(0.002)
+        for k, process in enumerate(shared):
+            stop = Stop(process, signal_for(k), 0.0, f'shared {process.name}')
+            run_until_stopped([stop])
+            failures += stop.check()[0]
+            moments += 1
+    finally:
+        for stop in active:
+            stop.process.stop(signal.SIGKILL)
+        for process in shared:
+            process.stop(signal.SIGKILL)
+    report(failures, moments)
+
+
 def free_port():
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind((LOOPBACK, 0))
@@ -199,88 +265,92 @@ def free_port():
     return port
 
 
-class CommandRecorder:
-    """A UDP relay between driver_node and device_emulator that keeps every command frame
-    the driver sends (the test's view of what the valve was told)."""
+class DriverLane:
+    """device_emulator, the recording relay, reference_node and smc_node in ``domain``,
+    for one driver_node at a time."""
 
-    def __init__(self):
-        self.driver_side = self._bind()    # the driver's device address
-        self.device_side = self._bind()    # the emulator's host address
-        self.emulator_port = free_port()
-        self.driver_port = free_port()
-        self.frames = []
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+    def __init__(self, domain, log_dir):
+        self.domain, self.log_dir = domain, log_dir
+        self.relay = UdpRelay()
+        self.to_driver, to_emulator = self.relay.ports
+        self.emulator = NodeProcess('pneumatic_plant', 'device_emulator', [
+            '--local-port', str(self.relay.emulator_port), '--host-port', str(to_emulator),
+            '--watchdog-timeout', '2.0', '--rate-hz', '250'], domain, log_dir)
+        self.helpers = [NodeProcess('pneumatic_controllers', name, ['--ros-args'], domain,
+                                    log_dir) for name in ('reference_node', 'smc_node')]
+        self.k = self.stop = None
 
-    @staticmethod
-    def _bind():
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind((LOOPBACK, 0))
-        return s
+    def start(self, k, delay):
+        """Start driver ``k``: odd rounds are signalled ``delay`` s after its first
+        non-zero command frame, even rounds ``delay`` s after the take-over."""
+        process = NodeProcess('pneumatic_plant', 'driver_node', [
+            '--ros-args', '-p', f'local_port:={self.relay.driver_port}',
+            '-p', f'device_port:={self.to_driver}',
+            '-p', f'stale_timeout:={DRIVER_STALE_TIMEOUT}', '-p', 'command_timeout:=0.2',
+            '-p', 'autostart:=true', '-p', f'configure_timeout:={READY_TIMEOUT}'],
+            self.domain, self.log_dir)
+        if k % 2 == 1:
+            self.stop = Stop(process, signal_for(k), delay, f'driver {k} (driving)',
+                             armed=self.relay.driven.is_set, arm_timeout=DRIVEN_TIMEOUT)
+        else:
+            self.stop = Stop(process, signal_for(k), delay, f'driver {k}')
+        self.k = k
 
-    def _run(self):
-        driver, emulator = (LOOPBACK, self.driver_port), (LOOPBACK, self.emulator_port)
-        while not self._stop.is_set():
-            ready, _, _ = select.select([self.driver_side, self.device_side], [], [], 0.05)
-            for sock in ready:
-                data, sender = sock.recvfrom(2048)
-                if sock is self.device_side and sender == emulator:
-                    self.driver_side.sendto(data, driver)
-                elif sock is self.driver_side and sender == driver:
-                    with self._lock:
-                        self.frames.append(protocol.unpack_command(data))
-                    self.device_side.sendto(data, emulator)
-
-    def take(self):
-        with self._lock:
-            frames, self.frames = self.frames, []
-        return frames
+    def finish(self):
+        """(problems, whether the driver sent a non-zero voltage) of the ended round."""
+        failures, _ = self.stop.check()
+        frames = self.relay.take_commands()
+        if frames and (frames[-1].voltage_mv != 0 or frames[-1].enabled):
+            failures.append(f'driver {self.k}: last command frame {frames[-1]}: not 0 V, '
+                            'disabled')
+        self.k = self.stop = None
+        return failures, any(f.voltage_mv != 0 for f in frames)
 
     def close(self):
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.driver_side.close()
-        self.device_side.close()
-
-
-def test_driver_stops_cleanly_at_any_moment_leaving_the_valve_at_0v(ros_domain, tmp_path):
-    rng = random.Random(SEED)
-    relay = CommandRecorder()
-    emulator = NodeProcess('pneumatic_plant', 'device_emulator', [
-        '--local-port', str(relay.emulator_port),
-        '--host-port', str(relay.device_side.getsockname()[1]),
-        '--watchdog-timeout', '0.5', '--rate-hz', '250'], ros_domain, tmp_path)
-    helpers = [NodeProcess('pneumatic_controllers', name, ['--ros-args'], ros_domain, tmp_path)
-               for name in ('reference_node', 'smc_node')]
-    failures, driven = [], 0
-    try:
-        for k in range(ROUNDS):
-            process = NodeProcess('pneumatic_plant', 'driver_node', [
-                '--ros-args', '-p', f'local_port:={relay.driver_port}',
-                '-p', f'device_port:={relay.driver_side.getsockname()[1]}',
-                '-p', 'stale_timeout:=5.0', '-p', 'command_timeout:=0.2',
-                '-p', 'autostart:=true', '-p', 'configure_timeout:=60.0'],
-                ros_domain, tmp_path)
-            stop = Stop(process, signal_for(k), rng.uniform(0.0, DRIVER_WINDOW),
-                        f'driver {k}')
-            run_until_stopped([stop])
-            found, _ = stop.check()
-            failures += found
-            frames = relay.take()
-            if any(f.voltage_mv != 0 for f in frames):
-                driven += 1
-            if frames and (frames[-1].voltage_mv != 0 or frames[-1].enabled):
-                failures.append(f'driver {k}: last command frame {frames[-1]}: not 0 V, '
-                                'disabled')
-        for k, process in enumerate([*helpers, emulator]):
+        """Stop the lane's processes with a signal each; their problems."""
+        failures = []
+        for k, process in enumerate([*self.helpers, self.emulator]):
             if process.stop(signal_for(k)) != 0:
                 failures.append(f'{process.name}: exit code {process.poll()}')
-    finally:
-        for process in [*helpers, emulator]:
+        return failures
+
+    def kill(self):
+        for process in [*self.helpers, self.emulator]:
             process.stop(signal.SIGKILL)
-        relay.close()
+        if self.stop is not None:
+            self.stop.process.stop(signal.SIGKILL)
+        self.relay.close()
+
+
+def test_driver_stops_cleanly_at_any_moment_leaving_the_valve_at_0v(tmp_path):
+    rng = random.Random(SEED)
+    delays = [rng.uniform(0.0, DRIVEN_WINDOW if k % 2 else DRIVER_WINDOW)
+              for k in range(ROUNDS)]
+    domains = [acquire_domain() for _ in range(DRIVER_LANES)]
+    lanes = []
+    failures, driven = [], 0
+    try:
+        lanes = [DriverLane(domain, tmp_path / f'lane{i}')
+                 for i, (domain, _) in enumerate(domains)]
+        pending = list(range(ROUNDS))
+        while pending or any(lane.stop for lane in lanes):
+            now = time.monotonic()
+            for lane in lanes:
+                if lane.stop is None and pending:
+                    k = pending.pop(0)
+                    lane.start(k, delays[k])
+                elif lane.stop is not None and lane.stop.step(now):
+                    found, drove = lane.finish()
+                    failures += found
+                    driven += drove
+            time.sleep(0.002)
+        for lane in lanes:
+            failures += lane.close()
+    finally:
+        for lane in lanes:
+            lane.kill()
+        for _, lock in domains:
+            lock.close()
     print(f'{driven} of {ROUNDS} drivers had sent a non-zero voltage before their stop')
     report(failures, ROUNDS)
     assert driven, 'no driver ever drove the valve: the 0 V check proved nothing'

@@ -1,23 +1,27 @@
 """The hardware path over real topics and real UDP on loopback.
 
-device_emulator <-> LinkProxy <-> driver_node <-> controller. The proxy (in the test
-process) sits on the wire: it forwards frames both ways, records every frame (so the test
-sees the voltage the emulated valve applies and every command frame the driver sends), and
-cuts the link or injects bad frames. Every socket is on 127.0.0.1.
+device_emulator <-> UdpRelay (test/udp_relay.py) <-> driver_node <-> controller. The relay
+(in the test process) sits on the wire: it forwards frames both ways, records every frame (so
+the test sees the voltage the emulated valve applies and every command frame the driver
+sends), and cuts the link or injects bad frames. Every socket is on 127.0.0.1.
 
-Timeouts are set wider than the defaults (stale and watchdog 0.5 s, command 0.1 s) and
-the emulator runs at 250 Hz, so that a loaded 2-core machine (five Python processes, the
-test process closing a PD loop itself; stalls of the emulator process of 70-250 ms were
-measured at load 4) does not trip them by accident; the behaviour does not depend on
-either. Each test prints the reaction times and errors it measured.
+A busy machine (the tests run beside one busy process per core in .ci/run) stalls each
+process now and then, for hundreds of ms at a load of 20-30, so:
+
+* the driver's stale timeout (5 s) and the emulator's watchdog (2 s) are far above such a
+  stall (the defaults, for a rig, are much shorter); a test of the stale or watchdog
+  reaction cuts the link itself, and the behaviour does not depend on the value;
+* the test's own position loop (in the test process, which also relays every frame) has a
+  low gain, stable with a loop delay of a few hundred ms, and a test asks it to *reach* a
+  position (one sample within a tolerance) where holding one is not what it tests;
+* the emulator runs at 250 Hz.
+
+Each test prints the reaction times and errors it measured.
 """
 import collections
-import select
 import signal
 import socket
 import struct
-import sys
-import threading
 import time
 
 import numpy as np
@@ -32,101 +36,26 @@ from pneumatic_plant import interfaces
 from pneumatic_plant.device_protocol import SensorStatus
 from pneumatic_plant.model import AxisParameters, pneumatic_force
 from pneumatic_plant.params import load_parameters
+from udp_relay import LOOPBACK, UdpRelay, free_ports
 
 pytestmark = pytest.mark.ros
 
-LOOPBACK = '127.0.0.1'
-STALE_TIMEOUT = 0.5       # s, driver
+STALE_TIMEOUT = 5.0       # s, driver
 COMMAND_TIMEOUT = 0.1     # s, driver
-WATCHDOG_TIMEOUT = 0.5    # s, emulator
+WATCHDOG_TIMEOUT = 2.0    # s, emulator
 START_TIMEOUT = 60.0      # s for processes to start on a busy machine
 RATE_HZ = 250.0           # emulator (= sample) rate, Hz
 
 
-def free_ports(count):
-    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    for s in sockets:
-        s.bind((LOOPBACK, 0))
-    ports = [s.getsockname()[1] for s in sockets]
-    for s in sockets:
-        s.close()
-    return ports
-
-
-class LinkProxy:
-    """The wire between driver_node (port ``driver_port``) and device_emulator.
-
-    The driver's device address is ``driver_side`` and the emulator's host address is
-    ``device_side``, so each sees the proxy as its peer. ``sensors`` and ``commands`` hold
-    (monotonic time, frame) of every frame each peer sent.
-    """
-
-    def __init__(self, driver_port, emulator_port):
-        self.driver = (LOOPBACK, driver_port)
-        self.emulator = (LOOPBACK, emulator_port)
-        self.driver_side = self._bind()
-        self.device_side = self._bind()
-        self.sensors, self.commands = [], []
-        self.forward_sensors = True
-        self.forward_commands = True
-        self.rewrite = None       # callable(data) -> [datagrams to send the driver instead]
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        # The test process spins rclpy at 1 kHz: let this thread take the GIL promptly.
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(1e-4)
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    @staticmethod
-    def _bind():
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind((LOOPBACK, 0))
-        return s
-
-    @property
-    def ports(self):
-        return self.driver_side.getsockname()[1], self.device_side.getsockname()[1]
-
-    def _run(self):
-        while not self._stop.is_set():
-            ready, _, _ = select.select([self.driver_side, self.device_side], [], [], 0.05)
-            for sock in ready:
-                data, sender = sock.recvfrom(2048)
-                now = time.monotonic()
-                if sock is self.device_side and sender == self.emulator:
-                    with self._lock:
-                        self.sensors.append((now, protocol.unpack_sensor(data)))
-                        out = (self.rewrite(data) if self.rewrite else [data]) \
-                            if self.forward_sensors else []
-                    for datagram in out:
-                        self.driver_side.sendto(datagram, self.driver)
-                elif sock is self.driver_side and sender == self.driver:
-                    with self._lock:
-                        self.commands.append((now, protocol.unpack_command(data)))
-                        forward = self.forward_commands
-                    if forward:
-                        self.device_side.sendto(data, self.emulator)
-
-    def inject(self, data):
-        """Send ``data`` to the driver as if the device had sent it."""
-        self.driver_side.sendto(data, self.driver)
-
-    def since(self, t):
-        """(sensor frames, command frames) recorded after monotonic time ``t``."""
-        with self._lock:
-            return ([f for s, f in self.sensors if s > t], [f for s, f in self.commands if s > t])
-
-    def close(self):
-        self._stop.set()
-        self._thread.join(timeout=2)
-        sys.setswitchinterval(self._switch_interval)
-        self.driver_side.close()
-        self.device_side.close()
-
-
 class Topics:
-    """The test's view of the driver's topics, and a PD controller it can run itself."""
+    """The test's view of the driver's topics, and a PD controller it can run itself.
+
+    The gains are low for a valve that moves the piston at some 2 m/s per volt, so that the
+    loop delay of a loaded machine (a few hundred ms: this process also relays every frame)
+    does not make it oscillate; it is slow (about a second to settle) for that."""
+
+    KP = 1.5                  # V/m
+    KD = 0.1                  # V/(m/s)
 
     def __init__(self, ros, pressures=False):
         self.ros = ros
@@ -139,6 +68,7 @@ class Topics:
         self.diagnostics_at = 0.0  # monotonic receipt time of the latest
         self.reports = 0          # driver reports received
         self.target = None        # m; None = the test process sends no command
+        self.voltage = None       # V answering every sample (open loop), before target
         self.reference = {}       # stamp ns -> position, from reference_node
         self.command_pub = node.create_publisher(
             JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
@@ -163,8 +93,9 @@ class Topics:
         self.recent.append(y)
         self.newest = max(self.newest, stamp)
         self.received_at[stamp] = time.monotonic()
-        if self.target is not None:
-            voltage = max(-10.0, min(10.0, 100.0 * (self.target - y) - 10.0 * v))
+        if self.voltage is not None or self.target is not None:
+            voltage = self.voltage if self.voltage is not None else \
+                max(-10.0, min(10.0, self.KP * (self.target - y) - self.KD * v))
             cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
             cmd.header.stamp = msg.header.stamp
             self.command_pub.publish(cmd)
@@ -213,7 +144,7 @@ class Rig:
     def __init__(self, ros, launch, driver_args=(), emulator_args=(), rate_hz=RATE_HZ,
                  pressures=False, proxy=True, autostart=True):
         driver_port, emulator_port = free_ports(2)
-        self.proxy = LinkProxy(driver_port, emulator_port) if proxy else None
+        self.proxy = UdpRelay(driver_port, emulator_port) if proxy else None
         to_driver, to_emulator = self.proxy.ports if proxy else (emulator_port, driver_port)
         self.emulator = launch('pneumatic_plant', 'device_emulator',
                                '--local-port', str(emulator_port),
@@ -262,11 +193,19 @@ class Rig:
         if target is not None:
             self.hold(target)
 
-    def hold(self, target, tolerance=0.002, timeout=20.0):
+    def hold(self, target, tolerance=0.005, timeout=START_TIMEOUT):
         """Run the PD loop to ``target`` until the last 200 samples are within tolerance."""
-        self.topics.target = target
+        self.topics.target, self.topics.voltage = target, None
         self.wait(lambda: self.topics.settled(target, tolerance), timeout,
                   f'the piston at {target} m')
+
+    def reach(self, target, tolerance=0.005, timeout=START_TIMEOUT):
+        """Run the PD loop to ``target`` until a sample within ``tolerance`` of it arrives
+        (the piston went where the controller says; not that it stays there)."""
+        self.topics.target, self.topics.voltage = target, None
+        recent = self.topics.recent      # the predicate runs after each callback
+        self.wait(lambda: recent and abs(recent[-1] - target) < tolerance, timeout,
+                  f'the piston within {tolerance * 1e3:g} mm of {target} m')
 
     def close(self):
         if self.proxy is not None:
@@ -297,16 +236,21 @@ def test_closed_loop_through_the_hardware_path(rig):
     stamps = sorted(topics.states_since(t0))[:-5]
     axis = AxisParameters.from_parameters(load_parameters('driver_node'))
     # One sample = state + both pressures with one stamp; effort = A1 p1 - A2 p2 - ...
-    r.wait(lambda: all(s in topics.pressures[0] and s in topics.pressures[1] for s in stamps),
-           what='the pressures of every sample')
-    for stamp in stamps:
+    # (A test process starved of CPU falls ever further behind the three topics, so this
+    # checks the samples whose three messages have arrived, at least 100.)
+    def complete():
+        return [s for s in stamps if s in topics.pressures[0] and s in topics.pressures[1]]
+
+    r.wait(lambda: len(complete()) >= min(100, len(stamps)), what='the pressures of samples')
+    for stamp in complete():
         y, v, effort = topics.states[stamp]
         p1, p2 = topics.pressures[0][stamp], topics.pressures[1][stamp]
         assert effort == pytest.approx(pneumatic_force(axis, p1, p2), abs=1e-9)
-    # (start() saw the loop settle within 2 mm; what a stall of the busy test process does
+    # (start() saw the loop settle within 5 mm; what a stall of the busy test process does
     # to the PD loop afterwards is printed, not asserted.)
     errors = [abs(topics.states[s][0] - 0.35) for s in stamps]
     print(f'\nclosed loop (PD in the test process): {len(stamps)} samples after settling, '
+          f'{len(complete())} with both pressures received, '
           f'max |error| {max(errors) * 1e3:.2f} mm')
     # Every command frame answers a sensor frame that the emulator sent.
     sent_sequences = {f.sequence for _, f in proxy.sensors}
@@ -399,7 +343,8 @@ def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
 # -- faults ------------------------------------------------------------------------------
 def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     r = rig()
-    r.start(target=0.40)
+    r.start()
+    r.reach(0.40, tolerance=0.02)
     topics, proxy = r.topics, r.proxy
     topics.target = 0.20                                 # moving when the link breaks
     r.wait(lambda: topics.latest()[0] < 0.36, what='motion')
@@ -436,15 +381,18 @@ def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     r.wait(lambda: len(topics.states_since(t_back)) > 100, what='samples after the link')
     assert all(not c.enabled and c.voltage_mv == 0 for c in proxy.since(t_back)[1])
     r.wait(lambda: topics.counter('commands_blocked') > 0, what='blocked commands')
+    t_reset = time.monotonic()
     response = topics.call('reset_estop')
     assert response.success, response.message
-    r.hold(0.20)
-    assert any(c.enabled and c.voltage_mv for c in proxy.since(t_back)[1])
+    r.wait(lambda: device_driven(proxy, t_reset), what='the valve driven after the reset')
+    assert any(c.enabled and c.voltage_mv for c in proxy.since(t_reset)[1])
+    r.reach(0.20)
 
 
 def test_bad_frames_on_the_wire_are_dropped_counted_and_never_published(rig):
     r = rig(pressures=True)
-    r.start(target=0.30)
+    r.start()
+    r.reach(0.30, tolerance=0.02)        # the loop closed through the driver
     topics, proxy = r.topics, r.proxy
     plan = ['duplicate', 'reorder', 'out_of_range', 'pass'] * 5
     held = []
@@ -497,13 +445,16 @@ def test_bad_frames_on_the_wire_are_dropped_counted_and_never_published(rig):
     assert int(values['frames_received']) == int(values['frames_published']) + rejected
     assert min(topics.pressures[0].values()) > 2.0e4     # the 0 Pa readings never went out
     assert len(set(topics.states)) == len(topics.states)
-    # The loop carried on regardless.
-    assert abs(topics.latest()[0] - 0.30) < 0.002
+    # The loop carried on regardless: commands answering the samples are still forwarded.
+    assert values['stream'] == 'running' and values['estop'] == 'False'
+    forwarded = topics.counter('sent_command')
+    r.wait(lambda: topics.counter('sent_command') > forwarded + 100, what='commands forwarded')
 
 
 def test_sensor_out_of_range_for_longer_than_the_stale_time_goes_safe(rig):
     r = rig()
-    r.start(target=0.30)
+    r.start()
+    r.reach(0.30, tolerance=0.02)
     topics, proxy = r.topics, r.proxy
 
     def broken_position(data):                          # the encoder reads 1 m
@@ -523,10 +474,13 @@ def test_sensor_out_of_range_for_longer_than_the_stale_time_goes_safe(rig):
 
 def test_estop_during_motion_holds_the_valve_until_reset(rig):
     r = rig()
-    r.start(target=0.20)
+    r.start()
+    r.reach(0.20, tolerance=0.01)
     topics, proxy = r.topics, r.proxy
-    topics.target = 0.45
-    r.wait(lambda: topics.latest()[1] > 0.05, what='motion')
+    # A slow motion towards 0.45 m (open loop, 30 mV: some 0.07 m/s, so seconds pass before
+    # the piston could get there), that the e-stop interrupts.
+    topics.voltage = 0.03
+    r.wait(lambda: topics.latest()[1] > 0.02, what='motion')
     t_stop = time.monotonic()
     response = topics.call('estop')
     assert response.success and 'reset_estop' in response.message
@@ -542,18 +496,23 @@ def test_estop_during_motion_holds_the_valve_until_reset(rig):
     assert topics.diagnostics[2]['estop'] == 'True'
     stopped_at = topics.latest()[0]
     assert stopped_at < 0.45 - 0.01                      # it did not reach the target
+    t_reset = time.monotonic()
     response = topics.call('reset_estop')
     assert response.success, response.message
-    r.hold(0.45)
+    r.wait(lambda: device_driven(proxy, t_reset), what='the valve driven after the reset')
+    r.reach(0.45)
     print(f'\ne-stop at {stopped_at:.3f} m; after reset the piston reached 0.45 m')
 
 
 def test_driver_killed_the_device_watchdog_zeroes_the_valve(rig):
     r = rig()
-    r.start(target=0.40)
+    r.start()
+    r.reach(0.40, tolerance=0.02)
     topics, proxy = r.topics, r.proxy
     topics.target = 0.10
-    r.wait(lambda: proxy.sensors[-1][1].applied_voltage_mv < -1000, what='the valve driven')
+    t_drive = time.monotonic()
+    r.wait(lambda: any(f.applied_voltage_mv < -100 for f in proxy.since(t_drive)[0]),
+           what='the valve driven')
     t_kill = time.monotonic()
     r.driver.stop(signal.SIGKILL)
     r.wait(lambda: any(f.status & SensorStatus.WATCHDOG_TRIPPED
