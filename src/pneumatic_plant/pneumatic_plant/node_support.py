@@ -17,6 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from . import stop_signals
+from .dds_profile import use_project_dds_profile
 from .params import ConfigError, load_parameters, read_file, require
 
 
@@ -297,9 +298,11 @@ def unused_overrides(node):
 
 
 def _init(name, args):
-    """rclpy.init without rclpy's signal handlers; a message and exit code 2 on bad ROS
-    arguments (None when it worked)."""
+    """rclpy.init without rclpy's signal handlers, with the project's Fast DDS profile
+    (:mod:`pneumatic_plant.dds_profile`); a message and exit code 2 on bad ROS arguments
+    (None when it worked)."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    use_project_dds_profile()
     try:
         check_params_files(sys.argv if args is None else args)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -16,6 +16,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
+from ..dds_profile import use_project_dds_profile
+
 EXIT_OK = 0           # done
 EXIT_REFUSED = 1      # the node answered and refused (or failed)
 EXIT_USAGE = 2        # bad command line
@@ -55,6 +57,7 @@ class Session:
         self.deadline = time.monotonic() + timeout
         self.timeout = timeout
         self.context = rclpy.Context()
+        use_project_dds_profile()
         rclpy.init(args=list(ros_args), context=self.context)
         kwargs = {'namespace': namespace} if namespace else {}
         self.node = rclpy.create_node(f'{prog}_{os.getpid()}', context=self.context,
