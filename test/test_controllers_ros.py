@@ -422,11 +422,17 @@ def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, laun
     fresh = pid.from_parameters(load_parameters('pid_node'))
     expected = fresh.update(sample, profile.evaluate(0.0), 0.0)[0]
     answered = len(plant.commands)
+    # The new run's reference is re-sent while its first sample waits, as reference_node
+    # does while simulated time stands still (one message around the restart was once not
+    # enough: docs/controllers.md, restarts).
     plant.publish_reference(profile, 100)
     for part in ('p1', 'p2', 'state'):
         plant.publish(0, part, sample)
-    assert ros.spin_until(lambda: len(plant.commands) > answered, timeout=10), \
-        controller.output()
+    for _ in range(20):
+        if ros.spin_until(lambda: len(plant.commands) > answered, timeout=0.5):
+            break
+        plant.publish_reference(profile, 100)
+    assert len(plant.commands) > answered, controller.output()
     assert plant.commands[answered] == (0, expected)
     assert 'the plant restarted' in controller.output()
 

@@ -189,7 +189,11 @@ class EvaluatorNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         self._sim_time = self.get_clock().ros_time_is_active
-        self._recorded, self._topics = {}, {}
+        self._recorded = {}
+        # Every role's topic name as resolved (remappings, namespace), before its
+        # subscription exists: in lockstep state is subscribed last, perhaps never.
+        self._topics = {role: self.resolve_topic_name(topic)
+                        for role, (topic, _, _) in STREAMS.items()}
         for role in STREAMS:
             if not (role == 'state' and self._sim_time):
                 self._subscribe(role)
