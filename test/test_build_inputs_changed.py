@@ -2,7 +2,7 @@
 
 Python writes ``__pycache__`` beside the symlinked sources whenever a node runs with
 bytecode writing on; the former ``find src config -newer stamp`` check took that for a
-change and every `make` after running a node spent 9-31 s in colcon build (issue 10).
+change and every `make` after running a node ran colcon build (issue 10).
 """
 import os
 import sys

@@ -8,12 +8,9 @@ included (.ci/run runs them beside one busy process per core): the trial runs to
 controller answers the plant's samples (commands stamped with recorded samples) and the
 plant side receives the commands; and the trial is either complete (exit 0) or, when the
 evaluator finds a stream missing, compare says so loudly and exits 3. What share of the
-samples a command answers in time is load: on an idle machine over 99 %, beside two busy
-loops (and other work, load 10-30) 5-45 % here, and below the evaluator's 10 % the
-command stream counts as missing. How closely the loop tracks at 1 kHz depends on the
-load too (beside two busy loops here, plant_node: steady max |e| 1.9 mm in one run and
-470 mm in another; the hardware path 381 mm, the driver gone safe 5 times, as designed):
-it is measured by ``make bench`` (part realtime, docs/performance.md) and in docs/hardware.md,
+samples a command answers in time depends on the load (below the evaluator's 10 % the
+command stream counts as missing), and so does how closely the loop tracks at 1 kHz:
+both are measured by ``make bench`` (part realtime, docs/performance.md) and in docs/hardware.md,
 and printed here (run with ``-s``), not asserted. Tracking itself is asserted in lockstep
 (test_controllers_ros.py), where it does not depend on the load.
 """

@@ -1,7 +1,7 @@
 """Crafted messages over real topics: refused at the cost of their size, not more.
 
 A reference of 48 KB declaring 6000 joints and 1000 points used to make a controller
-allocate its (4, points, joints) arrays, 192 MB, before refusing it (issue 10, item 7).
+allocate its (4, points, joints) arrays before refusing it (issue 10, item 7).
 The decoders' bounds are tested in src/pneumatic_eval/test/test_cdr.py; this test checks
 the node's peak memory (VmHWM) around one such message.
 """
@@ -17,7 +17,7 @@ from pneumatic_plant import cdr, interfaces
 pytestmark = pytest.mark.ros
 
 #: Growth of the node's peak memory a refused message may cause; the unbounded decoder
-#: grew smc_node's by 184 MB for the message below.
+#: grew smc_node's by far more for the message below.
 ALLOWED_GROWTH_KB = 8 * 1024
 
 

@@ -192,8 +192,8 @@ def test_in_lockstep_the_recorder_subscribes_to_state_only_once_it_hears_the_res
     """The lockstep plant starts when its state has lockstep_subscribers readers, and the
     reference of t = 0 and the first commands are not sent again once time moves on: a
     recorder whose reference subscription matched after the controller's (a busy
-    machine) lost the first 50 ms of reference, and make demo's SMC index changed
-    (2.0932e-03 instead of 2.6023e-03). In lockstep the recorder subscribes to state only
+    machine) lost the first 50 ms of reference, and make demo's SMC index changed. In
+    lockstep the recorder subscribes to state only
     once the pressures, commands, reference and /clock each have a matched publisher."""
     bag = tmp_path / 'gated'
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',

@@ -32,12 +32,10 @@ in ``missing_topics`` of report.json, the reason in ``warnings``, and an ERROR s
 /diagnostics while it lasts.
 """
 import bisect
-import datetime
 import json
 import math
 import sys
 import time
-from dataclasses import dataclass
 from operator import itemgetter
 from pathlib import Path
 
@@ -50,12 +48,13 @@ from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import cdr, diagnostics, interfaces, stop_signals
-from pneumatic_plant.model import AxisParameters
+from pneumatic_plant.node_logging import log
 from pneumatic_plant.node_support import ParameterBinding, run
-from pneumatic_plant.params import ConfigError, check_durations, require
+from pneumatic_plant.params import ConfigError
 
 from . import trial
-from .mcap_recorder import COMPRESSIONS, BagRecorder, QosProfile, RecorderError
+from .evaluator_settings import EvaluatorSettings, default_output
+from .mcap_recorder import BagRecorder, QosProfile, RecorderError
 from .polled_subscription import PolledSubscription
 
 #: role -> (topic, message class, the contract's offered QoS when no publisher is known).
@@ -81,71 +80,9 @@ INDEX_ROLES = ('command', 'reference')
 #: Lockstep: the streams whose publishers the recorder must have matched before it
 #: subscribes to state (and so lets the plant start).
 LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
-#: s: the longest take_period accepted (a tenth of what the histories hold at 1 kHz).
-MAX_TAKE_PERIOD = 1.0
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
-#: loses at most this much (1 MiB is about 1.4 s of a 1 kHz trial).
+#: loses at most this much (docs/evaluation.md).
 CHUNK_DURATION = 0.5
-
-
-@dataclass(frozen=True)
-class EvaluatorSettings:
-    """The evaluator's parameters (config/nodes.yaml ``evaluator_node``, config/axis.yaml)."""
-
-    axis: AxisParameters
-    output: str
-    duration: float
-    compression: str
-    chunk_size: int
-    take_period: float
-    metrics_period: float
-    metrics_cpu_share: float
-    steady_state_after: float
-    end_timeout: float
-
-    @classmethod
-    def from_parameters(cls, values):
-        settings = cls(axis=AxisParameters.from_parameters(values),
-                       output=require(values, 'output', str),
-                       duration=require(values, 'duration'),
-                       compression=require(values, 'compression', str),
-                       chunk_size=require(values, 'chunk_size', int),
-                       take_period=require(values, 'take_period'),
-                       metrics_period=require(values, 'metrics_period'),
-                       metrics_cpu_share=require(values, 'metrics_cpu_share'),
-                       steady_state_after=require(values, 'steady_state_after'),
-                       end_timeout=require(values, 'end_timeout'))
-        settings.validate()
-        return settings
-
-    def validate(self):
-        if self.compression not in COMPRESSIONS:
-            raise ConfigError(f'parameter "compression" = {self.compression!r}: must be one of '
-                              + ', '.join(COMPRESSIONS))
-        if self.chunk_size <= 0:
-            raise ConfigError(f'parameter "chunk_size" = {self.chunk_size!r}: must be > 0 bytes')
-        if not self.duration >= 0.0:
-            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        check_durations(self, ('take_period', 'metrics_period', 'end_timeout'))
-        if self.take_period > MAX_TAKE_PERIOD or self.take_period >= self.end_timeout:
-            raise ConfigError(f'parameter "take_period" = {self.take_period!r}: must be at most '
-                              f'{MAX_TAKE_PERIOD:g} s (the histories hold 10 s at 1 kHz) and '
-                              f'below end_timeout ({self.end_timeout!r} s)')
-        if not 0.0 < self.metrics_cpu_share <= 1.0:
-            raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
-                              'must be in (0, 1]')
-        if not self.steady_state_after >= 0.0:
-            raise ConfigError(f'parameter "steady_state_after" = {self.steady_state_after!r}: '
-                              'must be >= 0 s')
-
-
-def default_output():
-    """runs/<date>_<time> under the current directory (a suffix if it exists)."""
-    base = Path('runs') / datetime.datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
-    path, n = base, 1
-    while path.exists():
-        path, n = base.with_name(f'{base.name}_{n}'), n + 1
-    return path
 
 
 class EvaluatorNode(Node):
@@ -548,14 +485,7 @@ class EvaluatorNode(Node):
 
     def _say(self, level, text):
         if self.context.ok():
-            # One call site per severity: rclpy refuses two severities from one line.
-            logger = self.get_logger()
-            if level == 'error':
-                logger.error(text)
-            elif level == 'warn':
-                logger.warn(text)
-            else:
-                logger.info(text)
+            log(self.get_logger(), level, text)
         else:       # after Ctrl-C the ROS logger can no longer publish
             print(f'[{level.upper()}] [{self.get_name()}]: {text}', flush=True)
 

@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger
 
 from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
+from .node_logging import log
 from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
                            prefer_asynchronous_publication, realtime_settings, run, running)
 from .params import ConfigError
@@ -299,13 +300,8 @@ class DriverNode(LifecycleNode):
     # -- diagnostics and shutdown ----------------------------------------------------
     def _log(self, events):
         logger = self.get_logger()
-        for level, text in events:   # one call site per severity (rclpy requires it)
-            if level == 'error':
-                logger.error(text)
-            elif level == 'warn':
-                logger.warn(text)
-            else:
-                logger.info(text)
+        for level, text in events:
+            log(logger, level, text)
 
     def _publish_diagnostics(self):
         with self._lock:
