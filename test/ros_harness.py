@@ -5,6 +5,8 @@ on this machine never share one) and DDS discovery limited to localhost. Nodes r
 separate processes from their installed executables, found through the ament index like
 ``ros2 run``; the test talks to them from an rclpy context bound to the same domain.
 """
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,6 +40,18 @@ class NodeProcess(_NodeProcess):
     def __init__(self, package, name, args, domain, log_dir):
         super().__init__([executable(package, name), *args], ros_environment(domain),
                          Path(log_dir) / f'{name}-{time.monotonic_ns()}.log')
+
+
+def busy_processes():
+    """One process spinning on each core (normal priority): a machine as a user's laptop."""
+    return [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(os.cpu_count() or 1)]
+
+
+def stop_busy(processes):
+    for process in processes:
+        process.kill()
+        process.wait()
 
 
 def spin_until(executor, predicate, timeout):

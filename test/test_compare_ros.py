@@ -131,8 +131,9 @@ def test_bad_options_are_refused_with_the_reason(argv, words, capsys):
     assert words in capsys.readouterr().err
 
 
-def test_realtime_priority_arguments():
-    assert compare.realtime_arguments(0) == ([], [])
-    plant, controller = compare.realtime_arguments(70)
-    assert plant == ['-p', 'realtime_priority:=80', '-p', 'lock_memory:=true']
-    assert controller == ['-p', 'realtime_priority:=70', '-p', 'lock_memory:=true']
+def test_realtime_priority_arguments_put_the_recorder_above_the_loop():
+    assert all(args == [] for args in compare.realtime_arguments(0).values())
+    args = compare.realtime_arguments(60)
+    priorities = {role: int(a[1].split(':=')[1]) for role, a in args.items()}
+    assert priorities == {'recorder': 75, 'plant': 70, 'reference': 65, 'controller': 60}
+    assert all(a[2:] == ['-p', 'lock_memory:=true'] for a in args.values())

@@ -208,7 +208,7 @@ class ScriptedPlant:
         self.pressure_pubs = [node.create_publisher(FluidPressure, topic, qos)
                               for topic in interfaces.PRESSURE_TOPICS]
         self.reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                                   interfaces.reference_qos())
+                                                   interfaces.reference_publisher_qos())
         self.commands, self.terms = [], []
         self.command_sub = node.create_subscription(
             JointState, interfaces.COMMAND_TOPIC,
@@ -468,7 +468,7 @@ def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
                                       interfaces.clock_publisher_qos())
     messages = []
     subscription = node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                            messages.append, interfaces.reference_qos())
+                                            messages.append, interfaces.reference_subscriber_qos())
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
                        '-p', 'use_sim_time:=true')
     # /clock has two subscribers in the node: rclpy's time source and the node's own.
@@ -523,7 +523,7 @@ def test_a_bad_parameter_stops_the_node_with_its_name(launch, package_node, args
 def test_reference_node_in_realtime_publishes_on_the_system_clock_grid(ros, launch):
     messages = []
     subscription = ros.node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                                messages.append, interfaces.reference_qos())
+                                                messages.append, interfaces.reference_subscriber_qos())
     reference = launch('pneumatic_controllers', 'reference_node')
     assert ros.spin_until(lambda: len(messages) >= 2, timeout=60), reference.output()
     assert subscription.get_publisher_count() == 1

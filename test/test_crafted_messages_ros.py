@@ -46,7 +46,7 @@ def test_a_crafted_reference_is_refused_without_growing_the_controller(ros, laun
         counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'smc_node: control'], 10)
     publisher = ros.node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                          interfaces.reference_qos())
+                                          interfaces.reference_publisher_qos())
     controller = launch('pneumatic_controllers', 'smc_node')
     assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1
                           and 'references_received' in counters, timeout=60), \

@@ -84,7 +84,7 @@ class Topics:
         node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
                                  self._on_diagnostics, 10)
         node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                 self._on_reference, interfaces.reference_qos())
+                                 self._on_reference, interfaces.reference_subscriber_qos())
 
     def _on_state(self, msg):
         stamp = interfaces.stamp_to_ns(msg.header.stamp)

@@ -212,7 +212,7 @@ def test_in_lockstep_the_recorder_subscribes_to_state_only_once_it_hears_the_res
         evaluator.output()
     assert state_pub.get_subscription_count() == 0
     reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                          interfaces.reference_qos())
+                                          interfaces.reference_publisher_qos())
     assert ros.spin_until(lambda: state_pub.get_subscription_count() == 1, 30), \
         evaluator.output()
     assert reference_pub.get_subscription_count() == 1
@@ -272,7 +272,7 @@ def _sample_publishers(ros):
     return (node.create_publisher(JointState, interfaces.STATE_TOPIC, qos),
             node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos),
             node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                  interfaces.reference_qos()))
+                                  interfaces.reference_publisher_qos()))
 
 
 def _publish(publishers, first, last):
@@ -427,7 +427,8 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
     assert evaluator.stop(signal.SIGINT) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['missing_topics'] == ['command']
-    assert len(report['warnings']) == 1 and '/valve/command missing' in report['warnings'][0]
+    topic_warnings = [w for w in report['warnings'] if 'recorder fell' not in w]
+    assert len(topic_warnings) == 1 and '/valve/command missing' in topic_warnings[0]
     assert report['metrics']['I_eu'] is None
     assert report['metrics']['samples'] == 300 and report['metrics']['unmatched_command'] == 300
     assert '/valve/command missing' in evaluator.output()

@@ -19,8 +19,6 @@ equal too.
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -32,6 +30,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from pneumatic_plant import cdr, interfaces
+from ros_harness import busy_processes, stop_busy
 
 pytestmark = pytest.mark.ros
 
@@ -107,12 +106,6 @@ def run_trial(launch, bag, ros=None, timeout=120.0):
     return pauses
 
 
-def busy_processes():
-    """One process spinning on each core."""
-    return [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(os.cpu_count() or 1)]
-
-
 def test_a_lockstep_trial_records_the_same_bytes_idle_and_beside_a_busy_process_per_core(
         ros, launch, tmp_path):
     run_trial(launch, tmp_path / 'idle')
@@ -122,9 +115,7 @@ def test_a_lockstep_trial_records_the_same_bytes_idle_and_beside_a_busy_process_
     try:
         pauses = run_trial(launch, tmp_path / 'busy', ros=ros)
     finally:
-        for process in load:
-            process.kill()
-            process.wait()
+        stop_busy(load)
     busy, busy_copies = recorded_streams(tmp_path / 'busy')
 
     samples = round(DURATION * 1000) + 1

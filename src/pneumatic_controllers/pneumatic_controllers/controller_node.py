@@ -47,10 +47,10 @@ from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import cdr, diagnostics, interfaces
-from pneumatic_plant.node_support import (
-    REALTIME_PARAMETERS, LogThrottle, ParameterBinding, apply_realtime_settings,
-    realtime_settings)
+from pneumatic_plant.node_support import LogThrottle, ParameterBinding
 from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
+from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+                                      realtime_settings)
 
 from .sample_sync import SampleSync
 from .trajectory import ReferenceBuffer
@@ -136,6 +136,7 @@ class ControllerNode(Node):
                              references_rejected=0,
                              malformed_messages=0)
         self._last_stamp = None
+        self._last_answered_stamp_ns = 0   # stamp of the last sample answered (diagnostics)
         self._last_sample_wall = None
         self._stale_reported = False
         self._waiting_logged = None
@@ -158,7 +159,7 @@ class ControllerNode(Node):
                 lambda data, part=f'p{index + 1}': self._on_pressure(data, part),
                 control_qos, raw=True)
         self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
-                                 interfaces.reference_qos(), raw=True)
+                                 interfaces.reference_subscriber_qos(), raw=True)
         # Published as pre-encoded bytes (~25 us less per publish than message objects).
         self._command_bytes = cdr.JointStateTemplate([interfaces.VALVE_NAME], (0, 0, 1))
         self._terms_bytes = cdr.JointStateTemplate(self.term_names, (len(self.term_names), 0, 0))
@@ -312,6 +313,7 @@ class ControllerNode(Node):
         self.sync.answered(stamp, voltage)
         self._publish_command(stamp, voltage)
         self.counters['samples_answered'] += 1
+        self._last_answered_stamp_ns = stamp
         if terms['invalid']:
             self.counters['invalid_samples'] += 1
             if self._log_invalid.ready():
@@ -366,6 +368,7 @@ class ControllerNode(Node):
                       restarts=sync.restarts, waiting=len(self.sync.waiting()),
                       reference_points=len(self.reference),
                       last_sample_time_s=(self._last_stamp or 0) * 1e-9,
+                      last_answered_stamp_ns=self._last_answered_stamp_ns,
                       law=type(self.law).__name__)
         bad = (self.counters['invalid_samples'] or self.counters['references_rejected']
                or sync.sync_timeouts or sync.superseded or self._stale_reported)

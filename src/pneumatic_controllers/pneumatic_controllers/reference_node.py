@@ -31,9 +31,10 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from pneumatic_plant import cdr, diagnostics, interfaces
-from pneumatic_plant.node_support import (
-    REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings, realtime_settings, run)
+from pneumatic_plant.node_support import ParameterBinding, run
 from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
+from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+                                      realtime_settings)
 
 from . import profiles
 
@@ -95,7 +96,7 @@ class ReferenceNode(Node):
         apply_realtime_settings(self, *realtime_settings(values))
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.publisher = self.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                               interfaces.reference_qos())
+                                               interfaces.reference_publisher_qos())
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
         self.origin_ns = None

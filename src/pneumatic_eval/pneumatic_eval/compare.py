@@ -23,7 +23,8 @@ reason under ``unavailable``, and ``n/a`` in the table.
 Exit codes: 0 done; 1 a node failed or timed out (the message names its log), or the
 figures could not be written; 2 bad options, configuration or --out; 3
 (:data:`EXIT_INCOMPLETE`) every trial ran but one has no I(e,u): a contract topic missing
-(the evaluator's ``missing_topics``) or no sample had both an error and a command;
+(the evaluator's ``missing_topics``) or no sample had both an error and a command, or its
+recording lost messages (the evaluator's ``lost_messages``);
 the warning names the trial and the topics, and summary.json holds it under ``warnings``
 and the trial's ``incomplete``; 130 interrupted (SIGINT, SIGTERM: at any moment; a second
 signal does not cut the clean-up short).
@@ -43,6 +44,7 @@ from pathlib import Path
 
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError, config_dir, load_parameters
+from pneumatic_plant.realtime import LOOP_PRIORITIES
 
 from . import paper, run_directory
 from .compare_summary import format_table, summary_entry
@@ -62,15 +64,16 @@ class RunError(RuntimeError):
 PLANTS = ('sim', 'emulator')
 
 
-def realtime_arguments(priority):
-    """``-p`` arguments (plant or driver, controller) for SCHED_FIFO at ``priority`` (the
-    plant side 10 above), memory locked; none for priority 0 (config/ decides)."""
+def realtime_arguments(priority: int) -> dict:
+    """role -> ``-p`` arguments for SCHED_FIFO with the controller at ``priority`` and the
+    other roles (recorder, plant or driver, reference) as far above it as
+    realtime.LOOP_PRIORITIES puts them, memory locked; every role empty for priority 0
+    (config/ decides)."""
+    base = LOOP_PRIORITIES['controller']
     if priority <= 0:
-        return [], []
-
-    def options(p):
-        return ['-p', f'realtime_priority:={p}', '-p', 'lock_memory:=true']
-    return options(priority + 10), options(priority)
+        return {role: [] for role in LOOP_PRIORITIES}
+    return {role: ['-p', f'realtime_priority:={priority + p - base}', '-p', 'lock_memory:=true']
+            for role, p in LOOP_PRIORITIES.items()}
 
 
 def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: dict,
@@ -81,22 +84,24 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
     'lockstep' or 'realtime'; ``env`` the nodes' environment (:func:`ros_environment`).
 
     ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
-    driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority, and
-    10 above it for plant_node, or for driver_node and device_emulator."""
+    driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority and the
+    other nodes above it (:func:`realtime_arguments`; device_emulator as the plant side)."""
     run_dir = out_dir / controller
     bag = run_dir / 'bag'
     logs = run_dir / 'logs'
     lockstep = mode == 'lockstep'
     sim_time = ['-p', f'use_sim_time:={"true" if lockstep else "false"}']
+    rt = realtime_arguments(priority)
+    plant_rt = rt['plant']
     with ProcessGroup(env, logs) as group:
         evaluator = group.start('pneumatic_eval', 'evaluator_node', '--ros-args',
                                 '-p', f'output:={bag}', '-p', f'duration:={duration}',
-                                *sim_time)
-        plant_rt, controller_rt = realtime_arguments(priority)
+                                *sim_time, *rt['recorder'])
         group.start('pneumatic_controllers', CONTROLLERS[controller], '--ros-args',
-                    *controller_rt)
+                    *rt['controller'])
         if lockstep:
-            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
+            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
+                        *rt['reference'])
             plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
                                 '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
                                 '-p', 'lockstep_subscribers:=2', *plant_rt)
@@ -105,13 +110,14 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
             # evaluator counts the trial) start within it; the plant side runs until
             # stopped (a wall-clock limit of its own would cut a trial that starts late
             # on a busy machine): the run's timeout and compare's exit bound it.
-            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)
+            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
+                        *rt['reference'])
             if plant_kind == 'emulator':
                 emulator = group.start('pneumatic_plant', 'device_emulator', '--duration', '0')
                 if priority > 0:      # a plain process: its priority is set from here
                     try:
-                        os.sched_setscheduler(emulator.pid, os.SCHED_FIFO,
-                                              os.sched_param(priority + 10))
+                        os.sched_setscheduler(emulator.pid, os.SCHED_FIFO, os.sched_param(
+                            priority + LOOP_PRIORITIES['plant'] - LOOP_PRIORITIES['controller']))
                     except OSError as exc:
                         print(f'compare: device_emulator stays at normal priority ({exc})',
                               file=sys.stderr)
@@ -190,8 +196,9 @@ def parse_args(argv):
                         help='sim: plant_node; emulator: device_emulator + driver_node '
                              '(the hardware path; realtime only)')
     parser.add_argument('--priority', type=int, default=0, metavar='P',
-                        help='SCHED_FIFO P for the controller, P + 10 for the plant side, '
-                             'memory locked (needs permission; default 0: config/)')
+                        help='SCHED_FIFO P for the controller, P + 5 for the reference, '
+                             'P + 10 for the plant side, P + 15 for the recorder, memory '
+                             'locked (needs permission; default 0: config/)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
@@ -400,8 +407,8 @@ def _finish(args, out_dir: Path, summary: dict, earlier: dict, replacements,
         print(f'compare: no figures of the incomplete trial(s) '
               f'{", ".join(c for c in entries if c not in complete)}', file=sys.stderr)
     if any(entries[c].get('incomplete') for c in args.controllers):
-        print(f'compare: exit {EXIT_INCOMPLETE}: a trial has no I(e,u) (see the warnings '
-              'above and summary.json)', file=sys.stderr)
+        print(f'compare: exit {EXIT_INCOMPLETE}: a trial has no I(e,u) or lost messages in '
+              'its recording (see the warnings above and summary.json)', file=sys.stderr)
         return EXIT_INCOMPLETE
     return 0
 

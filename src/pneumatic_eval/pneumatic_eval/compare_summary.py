@@ -66,8 +66,9 @@ def unavailable(metrics: dict, missing_topics: Sequence[str] = (),
 def summary_entry(report: dict, controller: str, mode: str) -> dict:
     """The summary.json object of one run, from the evaluator's report: its figures (None
     where not computed, the reason in ``unavailable``), the contract topics the evaluator
-    found missing (``missing_topics``, roles), its ``warnings``, and ``incomplete``:
-    the warning that the trial has no index (None when it has one)."""
+    found missing (``missing_topics``, roles), the messages the recorder lost
+    (``lost_messages``, topic -> count), its ``warnings``, and ``incomplete``: the warning
+    that the trial has no index, or one over a bag that lost messages (None otherwise)."""
     m = report['metrics']
     missing = list(report.get('missing_topics') or [])
     topics = report.get('topics') or {}
@@ -77,6 +78,7 @@ def summary_entry(report: dict, controller: str, mode: str) -> dict:
         'unmatched_command': m.get('unmatched_command'), 'mode': mode,
         'bag': str(Path(controller) / 'bag'),
         'missing_topics': missing,
+        'lost_messages': dict(report.get('lost_messages') or {}),
         'warnings': list(report.get('warnings') or []),
         'unavailable': unavailable(m, missing, topics),
     })
@@ -84,6 +86,10 @@ def summary_entry(report: dict, controller: str, mode: str) -> dict:
         names = ', '.join(topics.get(role, role) for role in missing)
         entry['incomplete'] = (f'the {controller} trial is incomplete: {names} missing; '
                                'its I(e,u) is not reported')
+    elif entry['lost_messages']:
+        lost = ', '.join(f'{topic} {n}' for topic, n in entry['lost_messages'].items())
+        entry['incomplete'] = (f'the {controller} trial lost messages in the recording '
+                               f'({lost}): its figures are over an incomplete bag')
     elif entry['I_eu'] is None:
         entry['incomplete'] = (f'the {controller} trial has no I(e,u): '
                                f'{entry["unavailable"]["I_eu"]}')

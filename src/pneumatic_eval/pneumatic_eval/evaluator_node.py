@@ -50,6 +50,8 @@ from trajectory_msgs.msg import JointTrajectory
 from pneumatic_plant import cdr, diagnostics, interfaces, stop_signals
 from pneumatic_plant.node_logging import log
 from pneumatic_plant.node_support import ParameterBinding, run
+from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+                                      normal_priority, realtime_settings)
 from pneumatic_plant.params import ConfigError
 
 from . import trial
@@ -63,7 +65,7 @@ STREAMS = {
     'pressure_1': (interfaces.PRESSURE_TOPICS[0], FluidPressure, interfaces.sample_publisher_qos),
     'pressure_2': (interfaces.PRESSURE_TOPICS[1], FluidPressure, interfaces.sample_publisher_qos),
     'command': (interfaces.COMMAND_TOPIC, JointState, interfaces.sample_publisher_qos),
-    'reference': (interfaces.REFERENCE_TOPIC, JointTrajectory, interfaces.reference_qos),
+    'reference': (interfaces.REFERENCE_TOPIC, JointTrajectory, interfaces.reference_publisher_qos),
     'clock': (interfaces.CLOCK_TOPIC, ClockMsg, interfaces.clock_publisher_qos),
     'diagnostics': (interfaces.DIAGNOSTICS_TOPIC, DiagnosticArray,
                     lambda: interfaces.control_subscriber_qos(depth=10)),
@@ -83,6 +85,9 @@ LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clo
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
 #: loses at most this much (docs/evaluation.md).
 CHUNK_DURATION = 0.5
+#: s: a recorder whose newest taken message is older than this is falling behind (WARN): half
+#: of interfaces.SAMPLE_HISTORY_DEPTH samples (10 s at 1 kHz), beyond which they are lost.
+LAG_WARN_S = 5.0
 
 
 class EvaluatorNode(Node):
@@ -95,8 +100,12 @@ class EvaluatorNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(
             self, EvaluatorSettings.from_parameters, on_change=self._on_settings,
-            read_only=('output', 'duration', 'compression', 'chunk_size', 'take_period'))
+            read_only=('output', 'duration', 'compression', 'chunk_size', 'take_period',
+                       *REALTIME_PARAMETERS))
         self.settings = self._binding.value
+        # A recorder that the loop's real-time processes starve falls behind and loses
+        # messages: it runs at a priority of its own (docs/performance.md).
+        apply_realtime_settings(self, *realtime_settings(self._binding.values))
         output = Path(self.settings.output) if self.settings.output else default_output()
         try:
             self.recorder = BagRecorder(output, self.settings.compression,
@@ -139,6 +148,7 @@ class EvaluatorNode(Node):
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_now_ns = None         # the last /clock taken (simulated time)
+        self._max_lag_ns = 0            # the longest lag of a take (PolledSubscription.lag_ns)
         self._held = []                 # (receive time, role, bytes) for the next take
         self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
         self.get_logger().info(f'recording into {self.recorder.directory}'
@@ -194,7 +204,8 @@ class EvaluatorNode(Node):
             return
         held = self._held
         for role, sub in self._recorded.items():
-            sub.take(held, role)
+            if sub.take(held, role) and role != 'diagnostics' and sub.lag_ns > self._max_lag_ns:
+                self._max_lag_ns = sub.lag_ns
         held.sort(key=itemgetter(0))
         ready = len(held)
         if not final:
@@ -293,6 +304,26 @@ class EvaluatorNode(Node):
             values = decoded.effort
         self.builder.add(role, logs, decoded.stamp_ns, values)
 
+    def lost_messages(self) -> dict:
+        """{topic: messages published and never received} for the recorded streams that
+        lost any (publication sequence gaps; /diagnostics, with several writers, left out)."""
+        return {self._topics[role]: sub.gaps.lost for role, sub in self._recorded.items()
+                if role != 'diagnostics' and sub.gaps.lost}
+
+    def loss_warnings(self) -> list:
+        """One line per recorded stream that lost messages, and one if the recorder fell
+        behind by more than LAG_WARN_S."""
+        lines = [f'{topic}: {lost} messages published and never recorded (the recorder fell '
+                 f'further behind than the publishers\' history of '
+                 f'{interfaces.SAMPLE_HISTORY_DEPTH} messages)'
+                 for topic, lost in self.lost_messages().items()]
+        lag = self._max_lag_ns * 1e-9
+        if lag > LAG_WARN_S:
+            lines.append(f'the recorder fell {lag:.2f} s behind the publishers (at '
+                         f'{interfaces.SAMPLE_HISTORY_DEPTH} samples behind it loses them): '
+                         'it is short of CPU; see docs/performance.md')
+        return lines
+
     # -- end of the trial ------------------------------------------------------------
     def _on_state_stamp(self, stamp):
         if self._first_stamp is None:
@@ -379,7 +410,10 @@ class EvaluatorNode(Node):
         if now < self._next_evaluation or not self.builder.count('state'):
             return
         started = time.perf_counter()
-        evaluation = self.evaluate()
+        # The recorder may run above the loop's priority; evaluating the whole trial
+        # (~0.2 s for a minute at 1 kHz) must not: the DDS threads keep receiving meanwhile.
+        with normal_priority():
+            evaluation = self.evaluate()
         spent = time.perf_counter() - started
         self._next_evaluation = now + spent / self.settings.metrics_cpu_share
         self._publish_metrics(evaluation.metrics, self.completeness(evaluation))
@@ -401,13 +435,22 @@ class EvaluatorNode(Node):
                   'undecodable_messages': self.undecodable, 'bag': str(self.recorder.directory)}
         values.update({f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())})
         values['missing_topics'] = ', '.join(missing)
-        if complete is not None and complete.warnings:
-            values['warnings'] = '; '.join(complete.warnings)
+        lost = self.lost_messages()
+        values['lost_messages'] = sum(lost.values())
+        values['recorder_lag_s'] = self._max_lag_ns * 1e-9
+        warnings = (list(complete.warnings) if complete is not None else []) + self.loss_warnings()
+        if warnings:
+            values['warnings'] = '; '.join(warnings)
         problems = m.non_finite_position or m.non_finite_voltage or self.undecodable
         if missing:
             level = diagnostics.ERROR
             message = ('missing ' + ', '.join(self._topics[role] for role in missing)
                        + ': no index')
+        elif lost:
+            level = diagnostics.ERROR
+            message = 'messages lost: ' + ', '.join(f'{t} {n}' for t, n in lost.items())
+        elif self._max_lag_ns * 1e-9 > LAG_WARN_S:
+            level, message = diagnostics.WARN, 'the recorder is falling behind'
         elif problems:
             level, message = diagnostics.WARN, 'NaN/inf or undecodable samples'
         else:
@@ -435,7 +478,9 @@ class EvaluatorNode(Node):
             'bag': str(self.recorder.directory),
             'end_reason': self.end_reason,
             'missing_topics': complete.missing,
-            'warnings': complete.warnings,
+            'warnings': complete.warnings + self.loss_warnings(),
+            'lost_messages': self.lost_messages(),
+            'recorder_lag_s': self._max_lag_ns * 1e-9,
             'metrics': metrics,
             'recorded_messages': self.recorder.counts(),
             'duplicate_samples': evaluation.duplicate_samples,
@@ -476,6 +521,8 @@ class EvaluatorNode(Node):
                        f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
             for warning in complete.warnings:
                 self._say('error' if complete.missing else 'warn', warning)
+            for warning in self.loss_warnings():
+                self._say('error' if self.lost_messages() else 'warn', warning)
         except OSError as exc:
             self.exit_code = 1
             level, summary = 'error', f'cannot write {REPORT_NAME}: {exc.strerror}'

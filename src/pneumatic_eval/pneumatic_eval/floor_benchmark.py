@@ -13,6 +13,10 @@ else runs: no simulator, no control law, no recorder, no reference. Two phases:
   same time: samples per second is the ceiling of a lockstep run that does no work (the
   floor under ``lockstep.realtime_factor``, as that factor times 1000 samples per second).
 
+In the realtime phase each side also measures its own CPU (``time.process_time``: all its
+threads, DDS's included) between its first and last measured sample (ping: sent; pong:
+answered), as cores = CPU s / wall s: the floor under ``realtime.ours.cpu.total``.
+
     python -m pneumatic_eval.floor_benchmark [--seconds 10] [--json FILE]
 
 ``bench --parts floor`` runs it and reports our figures as multiples of these.
@@ -59,6 +63,26 @@ def _qos(reliable):
                       else ReliabilityPolicy.BEST_EFFORT)
 
 
+class CpuWindow:
+    """The process's CPU (all threads: ``time.process_time``) over the wall time between
+    the first and the last :meth:`mark`, in cores."""
+
+    def __init__(self):
+        self.first = self.last = None     # (wall s, CPU s)
+
+    def mark(self):
+        now = (time.monotonic(), time.process_time())
+        if self.first is None:
+            self.first = now
+        self.last = now
+
+    def cores(self):
+        """CPU s / wall s between the first and last mark; None with fewer than two."""
+        if self.first is None or self.last[0] <= self.first[0]:
+            return None
+        return (self.last[1] - self.first[1]) / (self.last[0] - self.first[0])
+
+
 def _payloads(count):
     """Pre-encoded JointState bytes stamped 1..count ns (the sample number)."""
     from pneumatic_plant import cdr
@@ -76,12 +100,15 @@ def pong(seconds, reliable):
     publisher = node.create_publisher(JointState, ANSWER_TOPIC, _qos(reliable))
     answer = cdr.JointStateTemplate(['valve'], (0, 0, 1))
     parts = {}
+    cpu = CpuWindow()
 
     def on_part(bit, data):
         stamp = cdr.header_stamp_ns(data)
         got = parts.pop(stamp, 0) | bit
         if got == 7:
             publisher.publish(answer.pack(stamp, 0.0))
+            if stamp > WARMUP:
+                cpu.mark()
         else:
             parts[stamp] = got
     for k, topic in enumerate(TOPICS):
@@ -95,6 +122,7 @@ def pong(seconds, reliable):
     except (KeyboardInterrupt, ExternalShutdownException):   # SIGTERM from run()
         pass
     rclpy.try_shutdown()
+    return cpu.cores()
 
 
 def ping(seconds, reliable):
@@ -126,6 +154,7 @@ def ping(seconds, reliable):
     freeze_garbage()
     start = time.monotonic_ns()
     steady_start = None
+    cpu = CpuWindow()
     for k in range(1, count + 1):
         if reliable:
             asked = time.monotonic_ns()
@@ -147,6 +176,8 @@ def ping(seconds, reliable):
         sent[k] = time.monotonic_ns()
         for publisher in publishers:
             publisher.publish(payloads[k])
+        if k > WARMUP and not reliable:
+            cpu.mark()
     end = time.monotonic_ns() + 200_000_000
     while time.monotonic_ns() < end:
         executor.spin_once(timeout_sec=0.05)
@@ -160,18 +191,22 @@ def ping(seconds, reliable):
     ok = answered[steady] > 0
     if not ok.any():
         raise SystemExit('floor_benchmark: no sample was answered')
-    return (answered[steady] - sent[steady])[ok], int(np.sum(~ok))
+    return (answered[steady] - sent[steady])[ok], int(np.sum(~ok)), cpu.cores()
 
 
-def figures(round_trips_ns, unanswered, handshakes_per_s):
+def figures(round_trips_ns, unanswered, handshakes_per_s, cpu_ping=None, cpu_pong=None):
+    """The floor's figures: round trip (us), handshake rate, and each side's CPU (cores)
+    over the realtime phase's measured samples (None when a side did not report it)."""
     us = round_trips_ns * 1e-3
+    total = None if cpu_ping is None or cpu_pong is None else cpu_ping + cpu_pong
     return {'round_trip_us': {'p50': float(np.percentile(us, 50)),
                               'p99': float(np.percentile(us, 99)),
                               'max': float(np.max(us))},
             'late_share': float(np.mean(us > PERIOD_NS * 1e-3)),
             'unanswered': unanswered,
             'handshakes_per_s': handshakes_per_s,
-            'lockstep_ceiling': handshakes_per_s / 1000.0}
+            'lockstep_ceiling': handshakes_per_s / 1000.0,
+            'cpu_cores': {'ping': cpu_ping, 'pong': cpu_pong, 'total': total}}
 
 
 def main(argv=None):
@@ -185,14 +220,15 @@ def main(argv=None):
     if not args.seconds > 0:
         parser.error('--seconds must be > 0')
     if args.role == 'pong':
-        pong(args.seconds + 60.0, args.reliable)
+        print(json.dumps({'cpu_cores_pong': pong(args.seconds + 60.0, args.reliable)}))
         return 0
     if args.role == 'ping':
         result = ping(args.seconds, args.reliable)
         if args.reliable:
             print(json.dumps({'handshakes_per_s': result}))
         else:
-            print(json.dumps({'round_trips_ns': result[0].tolist(), 'unanswered': result[1]}))
+            print(json.dumps({'round_trips_ns': result[0].tolist(), 'unanswered': result[1],
+                              'cpu_cores_ping': result[2]}))
         return 0
     from .processes import ros_environment
     try:
@@ -215,7 +251,8 @@ def run(env, seconds=10.0):
         extra = ['--reliable'] if reliable else []
         command = [sys.executable, '-m', 'pneumatic_eval.floor_benchmark']
         pong_process = subprocess.Popen(command + ['pong', '--seconds', str(seconds)] + extra,
-                                        env=env, stdout=subprocess.DEVNULL)
+                                        env=env, stdout=subprocess.PIPE, text=True)
+        pong_out = ''
         try:
             out = subprocess.run(command + ['ping', '--seconds', str(seconds)] + extra,
                                  env=env, capture_output=True, text=True,
@@ -223,12 +260,12 @@ def run(env, seconds=10.0):
         except subprocess.TimeoutExpired:
             raise RuntimeError('floor_benchmark: the ping process did not finish') from None
         finally:
-            pong_process.terminate()
+            pong_process.terminate()          # pong prints its CPU figure on the way out
             try:
-                pong_process.wait(timeout=10)
+                pong_out, _ = pong_process.communicate(timeout=10)
             except subprocess.TimeoutExpired:
                 pong_process.kill()
-                pong_process.wait()
+                pong_process.communicate()
         if out.returncode != 0:
             raise RuntimeError(f'floor_benchmark ping failed: {out.stderr.strip()[-500:]}')
         try:
@@ -236,8 +273,20 @@ def run(env, seconds=10.0):
         except (IndexError, ValueError):
             raise RuntimeError('floor_benchmark: the ping process printed no figures: '
                                f'{out.stdout.strip()[-300:]!r}') from None
+        if not reliable:
+            results['cpu_cores_pong'] = _last_json(pong_out).get('cpu_cores_pong')
     return figures(np.array(results['round_trips_ns']), results['unanswered'],
-                   results['handshakes_per_s'])
+                   results['handshakes_per_s'], results.get('cpu_cores_ping'),
+                   results.get('cpu_cores_pong'))
+
+
+def _last_json(text):
+    """The JSON object on the last line of ``text`` ({} when there is none)."""
+    try:
+        value = json.loads((text or '').strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        return {}
+    return value if isinstance(value, dict) else {}
 
 
 if __name__ == '__main__':

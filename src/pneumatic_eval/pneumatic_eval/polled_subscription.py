@@ -20,6 +20,8 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
 
+from .message_loss import SequenceGaps
+
 
 class PolledSubscription:
     """Subscription of ``node`` to ``topic`` (``msg_type``, ``qos``: an rclpy QoSProfile),
@@ -31,6 +33,12 @@ class PolledSubscription:
             self._handle = _rclpy.Subscription(node.handle, msg_type, topic,
                                                qos.get_c_qos_profile())
         self._msg_type = msg_type
+        #: Messages published and never received (:mod:`pneumatic_eval.message_loss`).
+        self.gaps = SequenceGaps()
+        #: ns from the newest taken message's source timestamp to its take (the last take
+        #: that found messages, the first one excepted: what waited for the node to start).
+        self.lag_ns = 0
+        self._started = False
         self.topic_name = self._handle.get_topic_name()
         self._node = node
         self._event_handlers = SubscriptionEventCallbacks().create_event_handlers(
@@ -45,15 +53,30 @@ class PolledSubscription:
         Each goes into ``into`` the moment it is taken, so nothing taken is lost if the
         caller is interrupted. The receive time is the middleware's (system clock, as
         ``time.time_ns()``); an RMW that does not report one gets the time of the take.
+        Gaps in the publishers' sequence numbers are counted in :attr:`gaps` (while one
+        publisher is matched: :mod:`pneumatic_eval.message_loss`), and
+        :attr:`lag_ns` is how old the newest message was when taken (not counted on the
+        first take: the messages that came while the node started wait for it).
         """
         count = 0
+        observe = self.gaps.observe
+        source_ns = None
         with self._handle:
+            countable = self._handle.get_publisher_count() <= 1
             while True:
                 got = self._handle.take_message(self._msg_type, True)
                 if got is None:
-                    return count
-                into.append((got[1].get('received_timestamp') or time.time_ns(), tag, got[0]))
+                    break
+                info = got[1]
+                into.append((info.get('received_timestamp') or time.time_ns(), tag, got[0]))
+                observe(info.get('publication_sequence_number'), countable)
+                source_ns = info.get('source_timestamp')
                 count += 1
+        if source_ns:
+            if self._started:
+                self.lag_ns = time.time_ns() - source_ns
+            self._started = True
+        return count
 
     def publisher_count(self) -> int:
         """Publishers matched to this subscription (the reader's side of discovery)."""

@@ -132,7 +132,7 @@ def write_synthetic_bag(directory, duration_s=10.0, rate_hz=1000.0, compression=
                                             [sample_qos])
     channel['reference'] = recorder.add_topic(
         '/reference', interfaces.TOPIC_TYPES['reference'],
-        [QosProfile.from_rclpy(interfaces.reference_qos())])
+        [QosProfile.from_rclpy(interfaces.reference_publisher_qos())])
     if with_clock:
         channel['clock'] = recorder.add_topic(
             '/clock', interfaces.TOPIC_TYPES['/clock'],

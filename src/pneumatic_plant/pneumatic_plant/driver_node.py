@@ -33,8 +33,9 @@ from std_srvs.srv import Trigger
 from . import cdr, diagnostics, interfaces
 from .driver import DriverCore, DriverSettings
 from .node_logging import log
-from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
-                           prefer_asynchronous_publication, realtime_settings, run, running)
+from .node_support import ParameterBinding, run, running
+from .realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+                       prefer_asynchronous_publication, realtime_settings)
 from .params import ConfigError
 from .sample_publisher import SamplePublisher
 from .transport import UdpTransport, check_port, resolve_ipv4

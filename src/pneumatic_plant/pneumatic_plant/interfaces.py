@@ -41,9 +41,12 @@ TOPIC_TYPES = {
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
-#: History depth offered by publishers of the 1 kHz streams (10 s at 1 kHz): a recorder may fall this far
-#: behind without losing a message.
+#: History depth offered by publishers of the 1 kHz streams (10 s at 1 kHz): a recorder may
+#: fall this far behind without losing a message.
 SAMPLE_HISTORY_DEPTH = 10000
+#: History depth offered by the publisher of ``reference``: 10 s, as the samples', up to 100
+#: messages per s (reference_node sends 20 per s by default).
+REFERENCE_HISTORY_DEPTH = 1000
 
 
 def stamp_to_ns(stamp):
@@ -80,8 +83,14 @@ def recorder_subscriber_qos():
     return control_subscriber_qos(reliable=True, depth=SAMPLE_HISTORY_DEPTH)
 
 
-def reference_qos():
-    """QoS of ``reference``: reliable, keep last 10, volatile (published and received)."""
+def reference_publisher_qos():
+    """QoS ``reference`` is published with: reliable, keep last REFERENCE_HISTORY_DEPTH,
+    volatile, so that a recorder may fall as far behind on it as on the samples."""
+    return control_subscriber_qos(reliable=True, depth=REFERENCE_HISTORY_DEPTH)
+
+
+def reference_subscriber_qos():
+    """QoS a controller receives ``reference`` with: reliable, keep last 10, volatile."""
     return control_subscriber_qos(reliable=True, depth=10)
 
 

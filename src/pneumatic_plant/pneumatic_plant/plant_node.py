@@ -35,10 +35,10 @@ from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
 from .loop_stats import PeriodStats
 from .model import AxisParameters
-from .node_support import (REALTIME_PARAMETERS, ParameterBinding, apply_realtime_settings,
-                           prefer_asynchronous_publication, realtime_settings, run, running,
-                           spin)
+from .node_support import ParameterBinding, run, running, spin
 from .params import ConfigError, check_durations, load_parameters, require
+from .realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+                       prefer_asynchronous_publication, realtime_settings)
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
@@ -48,6 +48,8 @@ REALTIME_LOOPS = ('deadline', 'timer')
 #: command whose stamp is none of these is dropped as unmatched, as by a driver); more when
 #: ``command_timeout`` spans more samples, so that a timely command always matches.
 PUBLISHED_AT_KEPT = 1000
+#: s the plant waits at its stop for every reliable subscriber to acknowledge its samples.
+ACK_TIMEOUT = 10.0
 
 
 class MicrosecondHistogram:
@@ -263,7 +265,11 @@ class PlantNode(Node):
         self._publish_diagnostics()
         # The last samples must reach every reliable subscriber (the recorder) before exit.
         for pub in (*self.samples.publishers, self.diag_pub):
-            pub.wait_for_all_acked(Duration(seconds=10.0))
+            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
+                self.get_logger().error(
+                    f'{pub.topic_name}: a reliable subscriber has not acknowledged the last '
+                    f'samples within {ACK_TIMEOUT:g} s: they are lost to it (a recorder '
+                    'this far behind is short of CPU: docs/performance.md)')
         self.context.try_shutdown()
 
     # -- realtime --------------------------------------------------------------------

@@ -16,7 +16,6 @@ import ctypes
 import os
 import signal
 import sys
-import sys
 import threading
 from typing import Callable, Optional
 

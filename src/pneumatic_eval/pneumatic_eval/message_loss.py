@@ -1,0 +1,41 @@
+"""Counting the messages a subscription never received, from the publishers' sequence numbers.
+
+Every DDS writer numbers its samples 1, 2, 3, ... and the middleware hands each taken message
+over with that ``publication_sequence_number``. A reliable reader that fell further behind
+than the writer's history (interfaces.SAMPLE_HISTORY_DEPTH) is told by the writer that the
+oldest samples are gone and skips them; a reader whose own history overflowed drops them:
+either way the numbers the recorder sees jump. :class:`SequenceGaps` counts those jumps, so a
+recorder knows exactly how many messages of a topic were published and never reached it.
+
+The message information carries no writer identity, so the count is exact while the topic
+has one writer at a time (the contract's case: one plant, one controller). A number that
+does not exceed the last one is a new writer (a restarted plant starts again at 1); a take
+during which more than one writer is matched is not counted (their numbers interleave) and
+is itself counted in ``uncounted``, so that a report can say the figure is a lower bound.
+"""
+
+
+class SequenceGaps:
+    """Messages lost on one topic: ``lost``, ``writers`` seen one after the other, and
+    ``uncounted`` messages taken while several writers were matched."""
+
+    def __init__(self) -> None:
+        self.lost = 0
+        self.writers = 0
+        self.uncounted = 0
+        self._last = None
+
+    def observe(self, sequence: int | None, countable: bool = True) -> int:
+        """Account one received message's publication sequence number; returns the messages
+        found lost just before it. ``countable`` False (several writers matched) or
+        ``sequence`` None (an RMW that does not number its samples): nothing is counted."""
+        last, self._last = self._last, sequence
+        if sequence is None or not countable:
+            self.uncounted += 1
+            return 0
+        if last is None or sequence <= last:
+            self.writers += 1
+            return 0
+        gap = sequence - last - 1
+        self.lost += gap
+        return gap

@@ -1,0 +1,127 @@
+"""A node's real-time settings: SCHED_FIFO priority, locked memory, CPU affinity, and the
+middleware's publication mode; applied once at start from the node's parameters.
+
+The priorities a loop needs (docs/performance.md, "Real-time priorities"): the plant above
+the controller, the reference above the controller that waits for it, and the recorder above
+them all, so that an overloaded loop degrades itself, never the recording.
+"""
+import contextlib
+import ctypes
+import os
+from threading import get_native_id as threading_native_id
+
+from .params import ConfigError, require
+
+#: SCHED_FIFO priorities for a loop at real-time priority, by role (the bench's "ours", the
+#: overload test): the recorder above everything, so that it can never be starved by the loop;
+#: the plant (or driver) above the controller; the reference above the controller that
+#: waits for it.
+LOOP_PRIORITIES = {'recorder': 85, 'plant': 80, 'reference': 75, 'controller': 70}
+
+#: Applied once at start (:func:`apply_realtime_settings`): read-only while a node runs.
+REALTIME_PARAMETERS = ('realtime_priority', 'lock_memory', 'cpu_affinity')
+
+
+def realtime_settings(values):
+    """(realtime_priority, lock_memory, cpu_affinity) from a node's parameter values,
+    validated (a CPU must be one this process may run on)."""
+    priority = require(values, 'realtime_priority', int)
+    if priority < 0:
+        raise ConfigError(f'parameter "realtime_priority" = {priority}: must be >= 0')
+    cpu = require(values, 'cpu_affinity', int)
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu != -1 and cpu not in allowed:
+        raise ConfigError(f'parameter "cpu_affinity" = {cpu}: must be -1 (any CPU) or one of '
+                          f'the CPUs this process may use: {allowed}')
+    return priority, require(values, 'lock_memory', bool), cpu
+
+
+def apply_realtime_settings(node, priority, lock_memory, cpu_affinity=-1):
+    """Opt-in OS settings for a 1 kHz loop, each with a clear warning when refused.
+
+    * always: timer slack 1 us (prctl PR_SET_TIMERSLACK), so sleeps wake on time;
+    * ``priority`` > 0: SCHED_FIFO at that priority (needs CAP_SYS_NICE or rtprio limits)
+      for every thread of the process, the middleware's receive threads included (a
+      sample reaches the executor through them), and so for the threads they start later;
+    * ``lock_memory``: mlockall(MCL_CURRENT | MCL_FUTURE), no page faults in the loop;
+    * ``cpu_affinity`` >= 0: every thread of the process on that CPU (threads started
+      later inherit it), as ros2_control's controller manager offers.
+
+    Call it once the node exists (its DDS participant and threads are created with it).
+    """
+    logger = node.get_logger()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, 1000 ns
+    except (OSError, AttributeError):
+        libc = None
+    if priority > 0:
+        try:
+            param = os.sched_param(int(priority))
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
+            threads = 1
+            for tid in os.listdir('/proc/self/task'):
+                if int(tid) != threading_native_id():
+                    try:
+                        os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+                        threads += 1
+                    except ProcessLookupError:
+                        pass      # a thread that ended meanwhile
+            logger.info(f'real-time priority SCHED_FIFO {int(priority)} ({threads} threads)')
+        except (OSError, AttributeError) as exc:
+            logger.warn(f'realtime_priority {int(priority)} refused by the OS ({exc}); '
+                        'running at normal priority')
+    if cpu_affinity >= 0:
+        try:
+            threads = 0
+            for tid in os.listdir('/proc/self/task'):
+                try:
+                    os.sched_setaffinity(int(tid), {cpu_affinity})
+                    threads += 1
+                except ProcessLookupError:
+                    pass          # a thread that ended meanwhile
+            logger.info(f'pinned to CPU {cpu_affinity} ({threads} threads)')
+        except OSError as exc:
+            logger.warn(f'cpu_affinity {cpu_affinity} refused by the OS ({exc}); not pinned')
+    if lock_memory:
+        if libc is not None and libc.mlockall(3) == 0:  # MCL_CURRENT | MCL_FUTURE
+            logger.info('memory locked (mlockall)')
+        else:
+            err = ctypes.get_errno() if libc is not None else 0
+            logger.warn(f'lock_memory refused by the OS ({os.strerror(err)}); memory not locked')
+
+
+#: Fast DDS publication mode (environment variable of rmw_fastrtps).
+PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+
+
+def prefer_asynchronous_publication():
+    """Have Fast DDS send this process's messages from its own thread (ASYNCHRONOUS), unless
+    the environment already chooses a mode.
+
+    A synchronous write now and then blocks on the transport for milliseconds (a reliable
+    reader behind, a lock held by a DDS thread): p99.9 3 ms, max 7-11 ms for the three
+    publishes of a sample, against 0.2 ms asynchronous (docs/performance.md). The
+    middleware reads the variable when the node is created: call this before rclpy.init.
+    """
+    os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'ASYNCHRONOUS')
+
+
+@contextlib.contextmanager
+def normal_priority():
+    """Run the block with the calling thread at normal priority (SCHED_OTHER), then restore
+    its real-time policy: for work of a real-time thread that may take long and need not be
+    on time (the recorder's evaluation), while the process's other threads keep theirs."""
+    try:
+        policy = os.sched_getscheduler(0)
+        param = os.sched_getparam(0)
+    except (OSError, AttributeError):
+        policy = None
+    if policy not in (os.SCHED_FIFO, os.SCHED_RR):
+        yield
+        return
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, policy, param)
