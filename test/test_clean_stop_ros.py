@@ -36,6 +36,8 @@ from mcap.reader import make_reader
 from ros_harness import NodeProcess, acquire_domain
 from udp_relay import UdpRelay
 
+from pneumatic_plant import stop_signals
+
 pytestmark = pytest.mark.ros
 
 ROUNDS = 20
@@ -66,6 +68,20 @@ def catches_sigterm(pid):
     except (FileNotFoundError, ProcessLookupError):
         return None
     return None
+
+
+def thread_stacks(process, timeout=5.0):
+    """The Python stacks of every thread of a hung node: it prints them on DUMP_SIGNAL
+    (stop_signals.take_over); its log is read until they are in, at most ``timeout`` s."""
+    process.process.send_signal(stop_signals.DUMP_SIGNAL)
+    deadline = time.monotonic() + timeout
+    while 'most recent call first' not in (output := process.output()):
+        if time.monotonic() > deadline:
+            return 'none printed'
+        time.sleep(0.05)
+    lines = output.splitlines()
+    first = next(k for k, line in enumerate(lines) if 'most recent call first' in line)
+    return ' / '.join(line.strip() for line in lines[first:first + 60])
 
 
 class Stop:
@@ -107,7 +123,8 @@ class Stop:
                 self.signalled_at = now
             return False
         if now - self.signalled_at > STOP_TIMEOUT:
-            self.problem = f'still running {STOP_TIMEOUT:g} s after {self.sig.name}'
+            self.problem = (f'still running {STOP_TIMEOUT:g} s after {self.sig.name}; its '
+                            f'threads: {thread_stacks(self.process)}')
             self.process.stop(signal.SIGKILL)
             return True
         return False

@@ -310,13 +310,18 @@ class EvaluatorNode(Node):
         return {self._topics[role]: sub.gaps.lost for role, sub in self._recorded.items()
                 if role != 'diagnostics' and sub.gaps.lost}
 
-    def loss_warnings(self) -> list:
-        """One line per recorded stream that lost messages, and one if the recorder fell
-        behind by more than LAG_WARN_S."""
+    def loss_warnings(self, timing: bool = False) -> list:
+        """One line per recorded stream that lost messages, one if the recorder fell
+        behind by more than LAG_WARN_S, and with ``timing`` (the report) one if the
+        realtime loop answered late (trial.late_commands)."""
         lines = [f'{topic}: {lost} messages published and never recorded (the recorder fell '
                  f'further behind than the publishers\' history of '
                  f'{interfaces.SAMPLE_HISTORY_DEPTH} messages)'
                  for topic, lost in self.lost_messages().items()]
+        if timing and not self._sim_time:
+            late = trial.late_commands(self.builder.trial(), self._topics['command'])[2]
+            if late:
+                lines.append(late)
         lag = self._max_lag_ns * 1e-9
         if lag > LAG_WARN_S:
             lines.append(f'the recorder fell {lag:.2f} s behind the publishers (at '
@@ -478,7 +483,7 @@ class EvaluatorNode(Node):
             'bag': str(self.recorder.directory),
             'end_reason': self.end_reason,
             'missing_topics': complete.missing,
-            'warnings': complete.warnings + self.loss_warnings(),
+            'warnings': complete.warnings + self.loss_warnings(timing=True),
             'lost_messages': self.lost_messages(),
             'recorder_lag_s': self._max_lag_ns * 1e-9,
             'metrics': metrics,
@@ -521,7 +526,7 @@ class EvaluatorNode(Node):
                        f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
             for warning in complete.warnings:
                 self._say('error' if complete.missing else 'warn', warning)
-            for warning in self.loss_warnings():
+            for warning in self.loss_warnings(timing=True):
                 self._say('error' if self.lost_messages() else 'warn', warning)
         except OSError as exc:
             self.exit_code = 1

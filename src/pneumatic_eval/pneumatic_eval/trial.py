@@ -276,6 +276,33 @@ def completeness(trial, evaluation, topics=None):
     return Completeness(missing, warnings, shares)
 
 
+#: A realtime loop is reported as too slow when more than this share of its commands came
+#: later than one sample period after their sample (the bench's late-command target).
+LATE_SHARE_WARN = 0.01
+
+
+def late_commands(trial, topic='valve/command'):
+    """A realtime trial's timing as the recording shows it: ``(share, p99_ns, warning)``,
+    the share of commands received more than one sample period (the median state stamp
+    step) after the stamp of the sample they answer, the p99 of that delay, and a warning
+    line when the share exceeds LATE_SHARE_WARN (else None). Only meaningful where the
+    receive times and the stamps are on one clock: realtime, not lockstep."""
+    command, stamps = trial.command, np.unique(trial.state.stamp_ns)
+    if command.stamp_ns.size == 0 or stamps.size < 2:
+        return 0.0, 0, None
+    period = int(np.median(np.diff(stamps)))
+    delay = command.log_ns - command.stamp_ns
+    share = float(np.mean(delay > period))
+    p99 = int(np.percentile(delay, 99))
+    warning = None
+    if share > LATE_SHARE_WARN:
+        warning = (f'{topic}: {share:.1%} of the commands came more than one sample period '
+                   f'({period * 1e-6:g} ms) after their sample (p99 {p99 * 1e-6:.3g} ms): the '
+                   'loop is too slow for this machine or too busy, and the tracking figures '
+                   'are those of a late loop (docs/performance.md)')
+    return share, p99, warning
+
+
 class _Column:
     """A growing column of numbers, appended in blocks, read as one numpy array."""
 

@@ -49,3 +49,34 @@ def test_missing_pressures_reference_and_state():
     assert trial.completeness(*_trial(reference=False)).missing == ['reference']
     nothing = trial.completeness(*_trial(samples=0, reference=False))
     assert nothing.missing == ['state'] and len(nothing.warnings) == 1
+
+
+def _timed_trial(delays_ms):
+    """1 ms samples, each answered by a command received ``delays_ms[k]`` after its stamp."""
+    delays = np.asarray(delays_ms, dtype=np.float64)
+    stamps = np.arange(delays.size, dtype=np.int64) * 1_000_000
+    built = trial.TrialBuilder()
+    built.add('state', stamps, stamps, np.full(delays.size, 0.25))
+    built.add('command', stamps + np.round(delays * 1e6).astype(np.int64), stamps,
+              np.ones(delays.size))
+    return built.trial()
+
+
+def test_a_loop_that_answers_within_a_period_is_not_late():
+    share, p99, warning = trial.late_commands(_timed_trial(np.full(1000, 0.4)))
+    assert share == 0.0 and p99 == 400_000 and warning is None
+
+
+def test_a_loop_late_for_more_than_one_percent_is_said_to_be_too_slow():
+    delays = np.full(1000, 0.4)
+    delays[:20] = 3.0                                   # 2 % answered after 3 ms
+    share, _, warning = trial.late_commands(_timed_trial(delays), '/valve/command')
+    assert share == 0.02
+    assert warning.startswith('/valve/command: 2.0% of the commands came more than one '
+                              'sample period (1 ms)') and 'too slow' in warning
+    delays[10:20] = 0.4                                 # 1 %: at the limit, not beyond
+    assert trial.late_commands(_timed_trial(delays))[2] is None
+
+
+def test_a_trial_without_commands_has_no_timing():
+    assert trial.late_commands(_timed_trial([]))[2] is None

@@ -50,6 +50,9 @@ REALTIME_LOOPS = ('deadline', 'timer')
 PUBLISHED_AT_KEPT = 1000
 #: s the plant waits at its stop for every reliable subscriber to acknowledge its samples.
 ACK_TIMEOUT = 10.0
+#: Realtime: /diagnostics WARNs "overloaded" when more than this share of the samples since
+#: the last report had no command in time (the bench's late-command target).
+OVERLOAD_LATE_SHARE = 0.01
 
 
 class MicrosecondHistogram:
@@ -198,6 +201,7 @@ class PlantNode(Node):
         self.stale_commands = 0         # realtime: its sample published > command_timeout ago
         self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.missed_periods = 0
+        self._last_report_counts = (0, 0, 0, 0)   # the counts _overload_since_last_report compares
         self.resends = 0
         self._answered_stamp = None     # stamp of the latest command received
         self.periods = PeriodStats()        # realtime: s between ticks
@@ -428,6 +432,22 @@ class PlantNode(Node):
         return response
 
     # -- diagnostics -----------------------------------------------------------------
+    def _overload_since_last_report(self):
+        """Realtime: the reason to WARN when, since the last report, more than
+        OVERLOAD_LATE_SHARE of the samples had no command in time or a period was skipped
+        (the machine is too slow or too busy for the loop); None otherwise, and while no
+        command comes at all (no controller: the command timeout says so)."""
+        now = (self.samples_published, self.late_commands, self.missed_periods,
+               self.commands_received)
+        before, self._last_report_counts = self._last_report_counts, now
+        samples, late, missed, commands = (a - b for a, b in zip(now, before))
+        if samples <= 0 or commands <= 0 or (late <= OVERLOAD_LATE_SHARE * samples
+                                             and not missed):
+            return None
+        return (f'overloaded: {late / samples:.0%} of the last {samples} samples without '
+                f'their command in time, {missed} periods skipped (the machine is too '
+                'slow or too busy for this loop: docs/performance.md)')
+
     def _publish_diagnostics(self):
         """Publish the loop's /diagnostics at once (timer, lockstep, stop)."""
         for _ in self._diagnostics_stages():
@@ -473,9 +493,10 @@ class PlantNode(Node):
         bad = (counters.nonfinite or counters.timeouts or self.missed_periods
                or self.malformed_commands or self.stale_commands
                or (self.unmatched_commands and not self.lockstep))
+        overload = None if self.lockstep else self._overload_since_last_report()
         yield
-        level = diagnostics.WARN if bad else diagnostics.OK
-        message = 'ok' if not bad else 'commands dropped, timed out or periods missed'
+        level = diagnostics.WARN if bad or overload else diagnostics.OK
+        message = overload or ('ok' if not bad else 'commands dropped, timed out or periods missed')
         self.diag_pub.publish(diagnostics.array(
             self.get_clock().now().to_msg(),
             diagnostics.status(f'{self.get_name()}: loop', level, message, values)))

@@ -13,6 +13,7 @@ A signal ignored when the process started (SIG_IGN, as a shell sets SIGINT for a
 background job) stays ignored, as Python itself does for SIGINT.
 """
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -23,6 +24,8 @@ _PR_SET_PDEATHSIG = 1
 
 #: The signals that request a stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Prints every thread's Python stack to stderr (faulthandler), from take_over on.
+DUMP_SIGNAL = signal.SIGUSR1
 
 
 def _call(wake: Callable[[], None]) -> None:
@@ -94,10 +97,13 @@ def take_over() -> StopRequest:
     woken through ``signal.set_wakeup_fd``: a daemon thread reads the signal number and
     calls :meth:`StopRequest.request`, whose wakers end such a wait. A process started by
     ``pneumatic_eval.processes`` also stops when its starter dies (:func:`arm_parent_death`).
+    SIGUSR1 prints every thread's Python stack to stderr (``faulthandler``), for a node that
+    does not stop or does not answer.
     """
     global _request
     if _request is not None:
         return _request
+    faulthandler.register(DUMP_SIGNAL, all_threads=True)
     request = StopRequest()
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
