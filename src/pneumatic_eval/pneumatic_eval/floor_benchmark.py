@@ -46,6 +46,9 @@ def _setup(priority):
     from rclpy.experimental.events_executor import EventsExecutor
 
     from pneumatic_plant.node_support import freeze_garbage
+    from pneumatic_plant.stop_signals import die_with_parent
+    if not die_with_parent():        # run() names its own pid: SIGTERM (rclpy's shutdown)
+        raise SystemExit('floor_benchmark: the bench that started this process is gone')
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as exc:
@@ -246,6 +249,9 @@ def main(argv=None):
 def run(env, seconds=10.0):
     """Both phases, each as a ping and a pong process in ``env``; returns :func:`figures`."""
     import subprocess
+
+    from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE
+    env = {**env, PARENT_PID_VARIABLE: str(os.getpid())}    # ping and pong die with us
     results = {}
     for reliable in (False, True):
         extra = ['--reliable'] if reliable else []

@@ -130,16 +130,22 @@ def take_over() -> StopRequest:
 PARENT_PID_VARIABLE = 'PNEUMATIC_PARENT_PID'
 
 
-def arm_parent_death(request: StopRequest) -> None:
-    """If :data:`PARENT_PID_VARIABLE` is set (and consumed: not passed on): SIGTERM, so
-    a stop request, when the thread that started this process dies (Linux's
-    PR_SET_PDEATHSIG); a stop request at once if the parent is already gone."""
+def die_with_parent(signum: int = signal.SIGTERM) -> bool:
+    """If :data:`PARENT_PID_VARIABLE` is set (and consumed: not passed on): have Linux send
+    ``signum`` to this process when the thread that started it dies (PR_SET_PDEATHSIG).
+    Returns False when the parent named there is already gone (the signal will not come)."""
     value = os.environ.pop(PARENT_PID_VARIABLE, None)
     if not value or not value.isdigit():
-        return
+        return True
     if sys.platform.startswith('linux'):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    if os.getppid() != int(value):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
+    return os.getppid() == int(value)
+
+
+def arm_parent_death(request: StopRequest) -> None:
+    """SIGTERM, so a stop request, when the process's starter dies (:func:`die_with_parent`);
+    a stop request at once if it is already gone."""
+    if not die_with_parent(signal.SIGTERM):
         request.request(signal.SIGTERM)
 
 
