@@ -6,7 +6,6 @@ separate processes from their installed executables, found through the ament ind
 ``ros2 run``; the test talks to them from an rclpy context bound to the same domain.
 """
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tools'))
 from free_domain import acquire  # noqa: E402
 
+from pneumatic_eval.bench_load import BusyLoad  # noqa: E402
 from pneumatic_eval.processes import NodeProcess as _NodeProcess  # noqa: E402
 from pneumatic_eval.processes import executable, ros_environment  # noqa: E402,F401
 
@@ -43,15 +43,13 @@ class NodeProcess(_NodeProcess):
 
 
 def busy_processes():
-    """One process spinning on each core (normal priority): a machine as a user's laptop."""
-    return [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(os.cpu_count() or 1)]
+    """One process spinning on each core (normal priority, dying with the test process):
+    a machine as a user's laptop. Stop it with :func:`stop_busy`."""
+    return BusyLoad(os.cpu_count() or 1).start()
 
 
-def stop_busy(processes):
-    for process in processes:
-        process.kill()
-        process.wait()
+def stop_busy(load):
+    load.stop()
 
 
 def spin_until(executor, predicate, timeout):

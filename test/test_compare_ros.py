@@ -136,4 +136,5 @@ def test_realtime_priority_arguments_put_the_recorder_above_the_loop():
     args = compare.realtime_arguments(60)
     priorities = {role: int(a[1].split(':=')[1]) for role, a in args.items()}
     assert priorities == {'recorder': 75, 'plant': 70, 'reference': 65, 'controller': 60}
-    assert all(a[2:] == ['-p', 'lock_memory:=true'] for a in args.values())
+    locked = {role for role, a in args.items() if a[2:] == ['-p', 'lock_memory:=true']}
+    assert locked == {'plant', 'controller'}        # the recorder grows with the trial

@@ -427,7 +427,7 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
     assert evaluator.stop(signal.SIGINT) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['missing_topics'] == ['command']
-    topic_warnings = [w for w in report['warnings'] if 'recorder fell' not in w]
+    topic_warnings = [w for w in report['warnings'] if not w.startswith('the recorder fell')]
     assert len(topic_warnings) == 1 and '/valve/command missing' in topic_warnings[0]
     assert report['metrics']['I_eu'] is None
     assert report['metrics']['samples'] == 300 and report['metrics']['unmatched_command'] == 300

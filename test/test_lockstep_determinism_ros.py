@@ -123,7 +123,7 @@ def test_a_lockstep_trial_records_the_same_bytes_idle_and_beside_a_busy_process_
                for run in ('idle', 'busy')]
     print('\nI(e,u) idle', reports[0]['metrics']['I_eu'], 'busy', reports[1]['metrics']['I_eu'])
     print(f'lockstep {CONTROLLER}, {DURATION:g} s: {samples} samples; idle {idle_copies} '
-          f're-sent copies, busy ({len(load)} busy processes, {pauses} pauses of {PAUSE:g} s) '
+          f're-sent copies, busy ({load.count} busy processes, {pauses} pauses of {PAUSE:g} s) '
           f'{busy_copies}')
     assert pauses == len(PAUSE_AT_S)
     for topic in COMPARED:

@@ -16,16 +16,11 @@ import pytest
 from ros_harness import busy_processes, stop_busy
 from test_evaluator_ros import assert_nothing_lost_between_reports, plant_reports
 
-from pneumatic_plant.realtime import LOOP_PRIORITIES
+from pneumatic_plant.realtime import realtime_arguments
 
 pytestmark = pytest.mark.ros
 
 TRIAL_S = 60.0
-
-
-def realtime(role):
-    """The node arguments of ``role`` at its LOOP_PRIORITIES priority, memory locked."""
-    return ['-p', f'realtime_priority:={LOOP_PRIORITIES[role]}', '-p', 'lock_memory:=true']
 
 
 def test_an_overloaded_realtime_loop_records_every_published_sample(launch, tmp_path):
@@ -33,13 +28,13 @@ def test_an_overloaded_realtime_loop_records_every_published_sample(launch, tmp_
     load = busy_processes()
     try:
         evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args',
-                           '-p', f'output:={bag}', *realtime('recorder'))
-        launch('pneumatic_controllers', 'pid_node', '--ros-args', *realtime('controller'))
+                           '-p', f'output:={bag}', *realtime_arguments('recorder'))
+        launch('pneumatic_controllers', 'pid_node', '--ros-args', *realtime_arguments('controller'))
         launch('pneumatic_controllers', 'reference_node', '--ros-args',
-               *realtime('reference'))
+               *realtime_arguments('reference'))
         plant = launch('pneumatic_plant', 'plant_node', '--ros-args',
                        '-p', f'duration:={TRIAL_S}', '-p', 'diagnostics_period:=0.5',
-                       *realtime('plant'))
+                       *realtime_arguments('plant'))
         assert plant.wait(timeout=TRIAL_S + 120) == 0, plant.output()
     finally:
         stop_busy(load)

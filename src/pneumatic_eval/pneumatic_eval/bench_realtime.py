@@ -29,12 +29,10 @@ STARTUP_TIMEOUT_S = 60.0          # s for the nodes to come up and close the loo
 #: "ours" is config/nodes.yaml (deadline loop, EventsExecutor; the plant publishes
 #: asynchronously in realtime) plus SCHED_FIFO at realtime.LOOP_PRIORITIES and mlockall
 #: for every node, which this machine permits (as root); the baseline is rclpy's plain way.
-REALTIME_OPTIONS = ['realtime_priority:={}', 'lock_memory:=true']
-
-
 def _realtime(role):
-    from pneumatic_plant.realtime import LOOP_PRIORITIES
-    return [o.format(LOOP_PRIORITIES[role]) for o in REALTIME_OPTIONS]
+    """The ``-p`` values (no ``-p``) that run ``role`` as realtime.realtime_arguments does."""
+    from pneumatic_plant.realtime import realtime_arguments
+    return [a for a in realtime_arguments(role) if a != '-p']
 
 
 CONFIGS = {

@@ -9,6 +9,8 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+from pneumatic_plant.realtime import LATE_COMMAND_SHARE_LIMIT
+
 from .bench_realtime import CONFIGS
 from .bench_stats import get_path, loss_lines
 
@@ -30,7 +32,7 @@ TARGETS = (
     Target("loop latency p99 <= 1.5x the floor's round-trip p99",
            'realtime.ours.latency_us.p99', '<=', 1.5, 'floor.round_trip_us.p99'),
     Target('late commands <= 1 % (answered before the next sample)',
-           'realtime.ours.late_command_share', '<=', 0.01),
+           'realtime.ours.late_command_share', '<=', LATE_COMMAND_SHARE_LIMIT),
     Target('no period over 2 ms', 'realtime.ours.periods_over_2ms', '<=', 0),
     Target('p99 |period - 1 ms| <= 100 us', 'realtime.ours.period_deviation_us.p99',
            '<=', 100.0),

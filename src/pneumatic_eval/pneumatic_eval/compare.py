@@ -44,6 +44,7 @@ from pathlib import Path
 
 from pneumatic_plant.model import AxisParameters
 from pneumatic_plant.params import ConfigError, config_dir, load_parameters
+from pneumatic_plant import realtime
 from pneumatic_plant.realtime import LOOP_PRIORITIES
 
 from . import paper, run_directory
@@ -65,15 +66,9 @@ PLANTS = ('sim', 'emulator')
 
 
 def realtime_arguments(priority: int) -> dict:
-    """role -> ``-p`` arguments for SCHED_FIFO with the controller at ``priority`` and the
-    other roles (recorder, plant or driver, reference) as far above it as
-    realtime.LOOP_PRIORITIES puts them, memory locked; every role empty for priority 0
-    (config/ decides)."""
-    base = LOOP_PRIORITIES['controller']
-    if priority <= 0:
-        return {role: [] for role in LOOP_PRIORITIES}
-    return {role: ['-p', f'realtime_priority:={priority + p - base}', '-p', 'lock_memory:=true']
-            for role, p in LOOP_PRIORITIES.items()}
+    """role -> ``-p`` arguments (:func:`pneumatic_plant.realtime.realtime_arguments`) with
+    the controller at SCHED_FIFO ``priority``; every role empty for 0 (config/ decides)."""
+    return {role: realtime.realtime_arguments(role, priority) for role in LOOP_PRIORITIES}
 
 
 def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: dict,
@@ -117,7 +112,7 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
                 if priority > 0:      # a plain process: its priority is set from here
                     try:
                         os.sched_setscheduler(emulator.pid, os.SCHED_FIFO, os.sched_param(
-                            priority + LOOP_PRIORITIES['plant'] - LOOP_PRIORITIES['controller']))
+                            realtime.role_priority('plant', priority)))
                     except OSError as exc:
                         print(f'compare: device_emulator stays at normal priority ({exc})',
                               file=sys.stderr)
@@ -196,9 +191,10 @@ def parse_args(argv):
                         help='sim: plant_node; emulator: device_emulator + driver_node '
                              '(the hardware path; realtime only)')
     parser.add_argument('--priority', type=int, default=0, metavar='P',
-                        help='SCHED_FIFO P for the controller, P + 5 for the reference, '
-                             'P + 10 for the plant side, P + 15 for the recorder, memory '
-                             'locked (needs permission; default 0: config/)')
+                        help='SCHED_FIFO P for the controller and the other nodes above it '
+                             '(pneumatic_plant.realtime.LOOP_PRIORITIES: recorder, plant side, '
+                             'reference), plant side and controller memory locked (needs '
+                             'permission; default 0: config/)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
@@ -209,9 +205,11 @@ def parse_args(argv):
         parser.error(f'unknown controller(s) {unknown}; choose from {", ".join(CONTROLLERS)}')
     if not args.duration > 0:
         parser.error('--duration must be > 0')
-    if not 0 <= args.priority <= 89:
-        parser.error('--priority must be in [0, 89] (the plant side runs 10 above it, '
-                     'SCHED_FIFO ends at 99)')
+    top = realtime.max_controller_priority()
+    if not 0 <= args.priority <= top:
+        parser.error(f'--priority must be in [0, {top}] (the recorder runs '
+                     f'{realtime.role_priority("recorder", 0)} above it, SCHED_FIFO ends at '
+                     f'{realtime.MAX_PRIORITY})')
     if args.plant == 'emulator' and args.mode != 'realtime':
         parser.error('--plant emulator runs in real time: add --mode realtime')
     return args

@@ -51,7 +51,7 @@ from pneumatic_plant import cdr, diagnostics, interfaces, stop_signals
 from pneumatic_plant.node_logging import log
 from pneumatic_plant.node_support import ParameterBinding, run
 from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
-                                      normal_priority, realtime_settings)
+                                      realtime_settings)
 from pneumatic_plant.params import ConfigError
 
 from . import trial
@@ -415,10 +415,9 @@ class EvaluatorNode(Node):
         if now < self._next_evaluation or not self.builder.count('state'):
             return
         started = time.perf_counter()
-        # The recorder may run above the loop's priority; evaluating the whole trial
-        # (~0.2 s for a minute at 1 kHz) must not: the DDS threads keep receiving meanwhile.
-        with normal_priority():
-            evaluation = self.evaluate()
+        # At the recorder's priority: a lower one could starve it mid-evaluation on an
+        # overloaded machine, and with it the takes (same thread); metrics_cpu_share bounds it.
+        evaluation = self.evaluate()
         spent = time.perf_counter() - started
         self._next_evaluation = now + spent / self.settings.metrics_cpu_share
         self._publish_metrics(evaluation.metrics, self.completeness(evaluation))

@@ -11,8 +11,12 @@ The message information carries no writer identity, so the count is exact while 
 has one writer at a time (the contract's case: one plant, one controller). A number that
 does not exceed the last one is a new writer (a restarted plant starts again at 1); a take
 during which more than one writer is matched is not counted (their numbers interleave) and
-is itself counted in ``uncounted``, so that a report can say the figure is a lower bound.
+is itself counted in ``uncounted`` and ends the chain: the next countable number starts a
+new one (it may be either writer's), so an overlap never counts a gap it cannot see.
 """
+
+#: rmw's RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED: an RMW that does not number samples.
+UNSUPPORTED = 2 ** 64 - 1
 
 
 class SequenceGaps:
@@ -29,10 +33,11 @@ class SequenceGaps:
         """Account one received message's publication sequence number; returns the messages
         found lost just before it. ``countable`` False (several writers matched) or
         ``sequence`` None (an RMW that does not number its samples): nothing is counted."""
-        last, self._last = self._last, sequence
-        if sequence is None or not countable:
+        if sequence is None or sequence == UNSUPPORTED or not countable:
             self.uncounted += 1
+            self._last = None
             return 0
+        last, self._last = self._last, sequence
         if last is None or sequence <= last:
             self.writers += 1
             return 0

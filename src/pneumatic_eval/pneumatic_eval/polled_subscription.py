@@ -39,6 +39,7 @@ class PolledSubscription:
         #: that found messages, the first one excepted: what waited for the node to start).
         self.lag_ns = 0
         self._started = False
+        self._publishers = None        # publisher count at the last take
         self.topic_name = self._handle.get_topic_name()
         self._node = node
         self._event_handlers = SubscriptionEventCallbacks().create_event_handlers(
@@ -62,7 +63,10 @@ class PolledSubscription:
         observe = self.gaps.observe
         source_ns = None
         with self._handle:
-            countable = self._handle.get_publisher_count() <= 1
+            publishers = self._handle.get_publisher_count()
+            # One writer, and the same count as at the last take: numbers of one chain.
+            countable = publishers <= 1 and publishers == self._publishers
+            self._publishers = publishers
             while True:
                 got = self._handle.take_message(self._msg_type, True)
                 if got is None:

@@ -12,6 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pneumatic_plant import interfaces
+from pneumatic_plant.realtime import LATE_COMMAND_SHARE_LIMIT
+
 from . import metrics
 
 _EMPTY_I = np.zeros(0, dtype=np.int64)
@@ -276,26 +279,23 @@ def completeness(trial, evaluation, topics=None):
     return Completeness(missing, warnings, shares)
 
 
-#: A realtime loop is reported as too slow when more than this share of its commands came
-#: later than one sample period after their sample (the bench's late-command target).
-LATE_SHARE_WARN = 0.01
-
-
-def late_commands(trial, topic='valve/command'):
+def late_commands(trial: Trial, topic: str = interfaces.COMMAND_TOPIC) -> tuple:
     """A realtime trial's timing as the recording shows it: ``(share, p99_ns, warning)``,
-    the share of commands received more than one sample period (the median state stamp
-    step) after the stamp of the sample they answer, the p99 of that delay, and a warning
-    line when the share exceeds LATE_SHARE_WARN (else None). Only meaningful where the
-    receive times and the stamps are on one clock: realtime, not lockstep."""
+    the share of commands received more than one sample period (the smallest state stamp
+    step, which skipped periods do not widen) after the stamp of the sample they answer,
+    the p99 of that delay (ns; it includes the recorder's own receive delay), and a
+    warning line when the share exceeds realtime.LATE_COMMAND_SHARE_LIMIT (else None).
+    Only meaningful where the receive times and the stamps are on one clock: realtime,
+    not lockstep."""
     command, stamps = trial.command, np.unique(trial.state.stamp_ns)
     if command.stamp_ns.size == 0 or stamps.size < 2:
         return 0.0, 0, None
-    period = int(np.median(np.diff(stamps)))
+    period = int(np.min(np.diff(stamps)))
     delay = command.log_ns - command.stamp_ns
     share = float(np.mean(delay > period))
     p99 = int(np.percentile(delay, 99))
     warning = None
-    if share > LATE_SHARE_WARN:
+    if share > LATE_COMMAND_SHARE_LIMIT:
         warning = (f'{topic}: {share:.1%} of the commands came more than one sample period '
                    f'({period * 1e-6:g} ms) after their sample (p99 {p99 * 1e-6:.3g} ms): the '
                    'loop is too slow for this machine or too busy, and the tracking figures '

@@ -1,5 +1,5 @@
 """message_loss.SequenceGaps: messages lost counted from publication sequence numbers."""
-from pneumatic_eval.message_loss import SequenceGaps
+from pneumatic_eval.message_loss import UNSUPPORTED, SequenceGaps
 
 
 def observe_all(numbers, countable=True):
@@ -33,5 +33,13 @@ def test_messages_taken_while_several_writers_are_matched_are_not_counted_but_sa
 
 
 def test_no_sequence_numbers_count_nothing():
-    gaps = observe_all([None, None])
-    assert (gaps.lost, gaps.uncounted) == (0, 2)
+    gaps = observe_all([None, None, UNSUPPORTED])
+    assert (gaps.lost, gaps.uncounted) == (0, 3)
+
+
+def test_after_an_overlap_of_two_writers_the_remaining_one_is_counted_afresh():
+    gaps = SequenceGaps()
+    for sequence, countable in ((5, True), (6, False), (5002, False), (5003, True),
+                                (5004, True), (5006, True)):
+        gaps.observe(sequence, countable)
+    assert gaps.lost == 1                      # 5005, not the 4996 between 6 and 5003

@@ -37,7 +37,7 @@ from .loop_stats import PeriodStats
 from .model import AxisParameters
 from .node_support import ParameterBinding, run, running, spin
 from .params import ConfigError, check_durations, load_parameters, require
-from .realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
+from .realtime import (LATE_COMMAND_SHARE_LIMIT, REALTIME_PARAMETERS, apply_realtime_settings,
                        prefer_asynchronous_publication, realtime_settings)
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
@@ -50,9 +50,6 @@ REALTIME_LOOPS = ('deadline', 'timer')
 PUBLISHED_AT_KEPT = 1000
 #: s the plant waits at its stop for every reliable subscriber to acknowledge its samples.
 ACK_TIMEOUT = 10.0
-#: Realtime: /diagnostics WARNs "overloaded" when more than this share of the samples since
-#: the last report had no command in time (the bench's late-command target).
-OVERLOAD_LATE_SHARE = 0.01
 
 
 class MicrosecondHistogram:
@@ -201,7 +198,7 @@ class PlantNode(Node):
         self.stale_commands = 0         # realtime: its sample published > command_timeout ago
         self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.missed_periods = 0
-        self._last_report_counts = (0, 0, 0, 0)   # the counts _overload_since_last_report compares
+        self._last_report_counts = (0, 0, 0, 0, 0)   # what _overload_since_last_report compares
         self.resends = 0
         self._answered_stamp = None     # stamp of the latest command received
         self.periods = PeriodStats()        # realtime: s between ticks
@@ -434,15 +431,16 @@ class PlantNode(Node):
     # -- diagnostics -----------------------------------------------------------------
     def _overload_since_last_report(self):
         """Realtime: the reason to WARN when, since the last report, more than
-        OVERLOAD_LATE_SHARE of the samples had no command in time or a period was skipped
-        (the machine is too slow or too busy for the loop); None otherwise, and while no
-        command comes at all (no controller: the command timeout says so)."""
+        realtime.LATE_COMMAND_SHARE_LIMIT of the samples had no command in time or a period
+        was skipped (the machine is too slow or too busy for the loop); None otherwise, and
+        for a period that began before the first command or in which commands timed out (no
+        controller yet, or one that stopped: not a slow machine)."""
         now = (self.samples_published, self.late_commands, self.missed_periods,
-               self.commands_received)
+               self.commands_received, self.guard.counters.timeouts)
         before, self._last_report_counts = self._last_report_counts, now
-        samples, late, missed, commands = (a - b for a, b in zip(now, before))
-        if samples <= 0 or commands <= 0 or (late <= OVERLOAD_LATE_SHARE * samples
-                                             and not missed):
+        samples, late, missed, _, timeouts = (a - b for a, b in zip(now, before))
+        if samples <= 0 or before[3] == 0 or timeouts or (
+                late <= LATE_COMMAND_SHARE_LIMIT * samples and not missed):
             return None
         return (f'overloaded: {late / samples:.0%} of the last {samples} samples without '
                 f'their command in time, {missed} periods skipped (the machine is too '

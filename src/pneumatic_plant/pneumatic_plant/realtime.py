@@ -5,7 +5,6 @@ The priorities a loop needs (docs/performance.md, "Real-time priorities"): the p
 the controller, the reference above the controller that waits for it, and the recorder above
 them all, so that an overloaded loop degrades itself, never the recording.
 """
-import contextlib
 import ctypes
 import os
 from threading import get_native_id as threading_native_id
@@ -17,6 +16,36 @@ from .params import ConfigError, require
 #: the plant (or driver) above the controller; the reference above the controller that
 #: waits for it.
 LOOP_PRIORITIES = {'recorder': 85, 'plant': 80, 'reference': 75, 'controller': 70}
+#: Roles whose memory is locked beside their priority: the loop's, of fixed size (the
+#: recorder grows with the trial: with a finite memlock limit MCL_FUTURE would make its
+#: allocations fail).
+LOCKED_ROLES = ('plant', 'controller')
+#: The highest SCHED_FIFO priority Linux grants.
+MAX_PRIORITY = 99
+#: A realtime loop is too slow when more than this share of its samples had no command in
+#: time: plant_node's overload WARN, the evaluator's report line, the bench's target.
+LATE_COMMAND_SHARE_LIMIT = 0.01
+
+
+def role_priority(role: str, controller_priority: int = LOOP_PRIORITIES['controller']) -> int:
+    """SCHED_FIFO priority of ``role`` with the controller at ``controller_priority`` and the
+    other roles as far above it as LOOP_PRIORITIES puts them."""
+    return controller_priority + LOOP_PRIORITIES[role] - LOOP_PRIORITIES['controller']
+
+
+def max_controller_priority() -> int:
+    """The highest controller priority whose roles all stay within MAX_PRIORITY."""
+    return MAX_PRIORITY - (max(LOOP_PRIORITIES.values()) - LOOP_PRIORITIES['controller'])
+
+
+def realtime_arguments(role: str,
+                       controller_priority: int = LOOP_PRIORITIES['controller']) -> list:
+    """``-p`` arguments that run ``role`` at :func:`role_priority` (with lock_memory for
+    LOCKED_ROLES); none for ``controller_priority`` <= 0 (config/ decides)."""
+    if controller_priority <= 0:
+        return []
+    args = ['-p', f'realtime_priority:={role_priority(role, controller_priority)}']
+    return args + (['-p', 'lock_memory:=true'] if role in LOCKED_ROLES else [])
 
 #: Applied once at start (:func:`apply_realtime_settings`): read-only while a node runs.
 REALTIME_PARAMETERS = ('realtime_priority', 'lock_memory', 'cpu_affinity')
@@ -106,22 +135,3 @@ def prefer_asynchronous_publication():
     """
     os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'ASYNCHRONOUS')
 
-
-@contextlib.contextmanager
-def normal_priority():
-    """Run the block with the calling thread at normal priority (SCHED_OTHER), then restore
-    its real-time policy: for work of a real-time thread that may take long and need not be
-    on time (the recorder's evaluation), while the process's other threads keep theirs."""
-    try:
-        policy = os.sched_getscheduler(0)
-        param = os.sched_getparam(0)
-    except (OSError, AttributeError):
-        policy = None
-    if policy not in (os.SCHED_FIFO, os.SCHED_RR):
-        yield
-        return
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    try:
-        yield
-    finally:
-        os.sched_setscheduler(0, policy, param)
