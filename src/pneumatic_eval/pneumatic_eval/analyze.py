@@ -11,7 +11,6 @@ one-line message on stderr; the exit code is then 1 (2 for bad options or parame
 """
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from pneumatic_plant.params import ConfigError, default_files, load_parameters
 
 from . import bag_reader, metrics, trial
 from .bag_reader import BagError, Topics
+from .json_finite import finite
 
 NODE_NAME = 'evaluator_node'
 
@@ -92,15 +92,6 @@ def bag_name(path, taken):
     return str(path) if name in taken else name
 
 
-def finite(value):
-    """``value`` with NaN/inf as None, for JSON."""
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def print_table(results, out=sys.stdout):

@@ -39,7 +39,8 @@ from .bench_load import BusyLoad, LoadError
 from .bench_parts import run_analysis, run_lockstep, run_offline
 from .bench_realtime import CONFIGS, CONTROLLERS, NODE_ORDER, BenchError, run_realtime
 from .bench_report import check_targets, format_table
-from .bench_stats import finite, floor_ratios, load_average, realtime_ratios
+from .bench_stats import floor_ratios, load_average, realtime_ratios
+from .json_finite import finite
 
 SCHEMA = 'pneumatic_axis.bench/1'
 PARTS = ('realtime', 'lockstep', 'offline', 'analysis', 'floor')

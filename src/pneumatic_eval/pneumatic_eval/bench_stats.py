@@ -136,7 +136,7 @@ def realtime_figures(plant_start, plant_end, controller_start, controller_end, s
     stamps in (``last_answered_stamp_ns`` at the first, at the second]; both counters are
     taken at the same moment in the controller, so the two counts are of the same samples.
     """
-    from pneumatic_plant.plant_node import bin_width
+    from pneumatic_plant.loop_stats import bin_width
     deviation = histogram_difference(parse_histogram(plant_end['period_deviation_histogram_us']),
                                      parse_histogram(plant_start['period_deviation_histogram_us']))
     latency = histogram_difference(parse_histogram(plant_end['latency_histogram_us']),
@@ -253,15 +253,6 @@ def floor_ratios(figures):
                                get_path(floor, 'cpu_cores.total'))}
 
 
-def finite(value):
-    """``value`` with NaN/inf floats as None (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def load_average():

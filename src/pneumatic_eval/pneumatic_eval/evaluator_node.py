@@ -33,13 +33,11 @@ in ``missing_topics`` of report.json, the reason in ``warnings``, and an ERROR s
 """
 import bisect
 import json
-import math
 import sys
 import time
 from operator import itemgetter
 from pathlib import Path
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -57,7 +55,9 @@ from pneumatic_plant.params import ConfigError
 from . import trial
 from .evaluator_settings import EvaluatorSettings, default_output
 from .mcap_recorder import BagRecorder, QosProfile, RecorderError
+from .json_finite import finite
 from .polled_subscription import PolledSubscription
+from .sample_blocks import add_block
 
 #: role -> (topic, message class, the contract's offered QoS when no publisher is known).
 STREAMS = {
@@ -267,42 +267,10 @@ class EvaluatorNode(Node):
         """Decode the samples received since the last call into the trial, per topic with
         the vectorized decoders (a message that does not decode is counted and skipped)."""
         for role, pending in self._pending.items():
-            if not pending:
-                continue
-            self._pending[role] = []
-            datas, logs = zip(*pending)
-            buf = np.frombuffer(b''.join(datas), dtype=np.uint8)
-            lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
-            offsets = np.cumsum(lengths) - lengths
-            logs = np.array(logs, dtype=np.int64)
-            try:
-                self._add_decoded(role, buf, offsets, lengths, logs)
-            except cdr.CdrError:
-                for k in range(len(datas)):   # find the bad ones
-                    try:
-                        self._add_decoded(role, buf, offsets[k:k + 1], lengths[k:k + 1],
-                                          logs[k:k + 1])
-                    except cdr.CdrError:
-                        self.undecodable += 1
-
-    def _add_decoded(self, role, buf, offsets, lengths, logs):
-        if role == 'reference':
-            messages = cdr.joint_trajectory_arrays(buf, offsets, lengths, self._layouts)
-            for log_ns, msg in zip(logs.tolist(), messages):
-                if interfaces.JOINT_NAME in msg.joint_names:
-                    self.builder.add_reference(trial.ReferenceSegment(
-                        log_ns, *msg.joint(interfaces.JOINT_NAME)))
-            return
-        if role in ('pressure_1', 'pressure_2'):
-            decoded = cdr.fluid_pressure_arrays(buf, offsets, lengths)
-            values = decoded.fluid_pressure
-        elif role == 'state':
-            decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.JOINT_NAME)
-            values = decoded.position
-        else:
-            decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.VALVE_NAME)
-            values = decoded.effort
-        self.builder.add(role, logs, decoded.stamp_ns, values)
+            if pending:
+                self._pending[role] = []
+                datas, logs = zip(*pending)
+                self.undecodable += add_block(self.builder, role, datas, logs, self._layouts)
 
     def lost_messages(self) -> dict:
         """{topic: messages published and never received} for the recorded streams that
@@ -515,7 +483,7 @@ class EvaluatorNode(Node):
             complete = self.completeness(evaluation)
             self._publish_metrics(evaluation.metrics, complete, final=True)
             path = self.recorder.directory / REPORT_NAME
-            text = json.dumps(_finite(self.report(evaluation)), indent=2) + '\n'
+            text = json.dumps(finite(self.report(evaluation)), indent=2) + '\n'
             path.with_suffix('.tmp').write_text(text)
             path.with_suffix('.tmp').replace(path)
             m = evaluation.metrics
@@ -539,15 +507,6 @@ class EvaluatorNode(Node):
             log(self.get_logger(), level, text)
         else:       # after Ctrl-C the ROS logger can no longer publish
             print(f'[{level.upper()}] [{self.get_name()}]: {text}', flush=True)
-
-
-def _finite(value):
-    """``value`` with NaN/inf floats as None (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def main(args=None):

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from pneumatic_eval import bench_report, bench_stats as bench
-from pneumatic_plant.plant_node import MicrosecondHistogram, bin_width
+from pneumatic_eval.json_finite import finite
+from pneumatic_plant.loop_stats import MicrosecondHistogram, bin_width
 
 # A /proc/<pid>/stat line whose command contains spaces and parentheses, as proc(5) allows.
 STAT = ('4242 (python (x) y) S 1 4242 4242 0 -1 4194560 1234 0 0 0 '
@@ -288,7 +289,7 @@ def test_json_field_names_are_the_documented_ones():
                                              'unrecorded_tail_ms'}
     figures = {'realtime': {'ours': run}, 'lockstep': {'realtime_factor': 2.5}}
     figures['targets'] = bench_report.check_targets(figures)
-    text = json.dumps(bench.finite(figures))
+    text = json.dumps(finite(figures))
     assert 'NaN' not in text and 'Infinity' not in text
     assert set(json.loads(text)['targets'][0]) == {
         'name', 'figure', 'value', 'target', 'limit', 'relative_to', 'reference_value',

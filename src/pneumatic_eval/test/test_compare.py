@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from pneumatic_eval import compare, compare_summary, metrics, run_directory
-from pneumatic_eval.analyze import finite
+from pneumatic_eval.json_finite import finite
 
 TOPICS = {'state': '/state', 'pressure_1': '/chamber_1/pressure',
           'pressure_2': '/chamber_2/pressure', 'command': '/valve/command',

@@ -1,4 +1,5 @@
-"""Statistics of a periodic loop's timing (ROS-free): periods, lateness, percentiles."""
+"""Statistics of a periodic loop's timing (ROS-free): periods, lateness, percentiles, and
+whole-run histograms of durations."""
 import numpy as np
 
 
@@ -42,3 +43,34 @@ def _percentiles(values, quantiles):
         lo, hi = int(np.floor(position)), int(np.ceil(position))
         result.append(ordered[lo] + (position - lo) * (ordered[hi] - ordered[lo]))
     return result
+
+
+class MicrosecondHistogram:
+    """Counts of durations over the whole run, in bins of whole microseconds (ROS-free,
+    O(1) per value).
+
+    A bin is 1 us wide below 100 us, 10 us below 1 ms, 100 us below 10 ms and 1 ms above
+    (:func:`bin_width`), keyed by its lower edge in us, so a few hundred bins cover any
+    run and a long stall still gets its own. :meth:`text` is the form published on
+    /diagnostics, ``"us:count us:count ..."`` in increasing us, which ``bench`` parses and
+    subtracts between two snapshots to get the percentiles of any window.
+    """
+
+    def __init__(self):
+        self.counts = {}
+        self.total = 0
+
+    def add_ns(self, duration_ns):
+        us = duration_ns // 1000
+        key = us if us < 100 else us - us % bin_width(us)
+        counts = self.counts
+        counts[key] = counts.get(key, 0) + 1
+        self.total += 1
+
+    def text(self):
+        return ' '.join(f'{k}:{n}' for k, n in sorted(self.counts.items()))
+
+
+def bin_width(us):
+    """Width in us of :class:`MicrosecondHistogram`'s bin holding ``us``."""
+    return 1 if us < 100 else 10 if us < 1000 else 100 if us < 10000 else 1000

@@ -23,7 +23,6 @@ Clock modes (parameter ``clock_mode``):
 """
 import sys
 import time
-from dataclasses import dataclass
 
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -33,120 +32,21 @@ from std_srvs.srv import Trigger
 
 from . import cdr, diagnostics, interfaces
 from .command_guard import CommandGuard
-from .loop_stats import PeriodStats
-from .model import AxisParameters
+from .loop_stats import MicrosecondHistogram, PeriodStats
 from .node_support import ParameterBinding, run, running, spin
-from .params import ConfigError, check_durations, load_parameters, require
+from .params import ConfigError, load_parameters
+from .plant_settings import PlantSettings
 from .realtime import (LATE_COMMAND_SHARE_LIMIT, REALTIME_PARAMETERS, apply_realtime_settings,
-                       prefer_asynchronous_publication, realtime_settings)
+                       prefer_asynchronous_publication)
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
-CLOCK_MODES = ('realtime', 'lockstep')
-REALTIME_LOOPS = ('deadline', 'timer')
 #: Realtime: publish times kept, by stamp, for the loop latency and to match commands (a
 #: command whose stamp is none of these is dropped as unmatched, as by a driver); more when
 #: ``command_timeout`` spans more samples, so that a timely command always matches.
 PUBLISHED_AT_KEPT = 1000
 #: s the plant waits at its stop for every reliable subscriber to acknowledge its samples.
 ACK_TIMEOUT = 10.0
-
-
-class MicrosecondHistogram:
-    """Counts of durations over the whole run, in bins of whole microseconds (ROS-free,
-    O(1) per value).
-
-    A bin is 1 us wide below 100 us, 10 us below 1 ms, 100 us below 10 ms and 1 ms above
-    (:func:`bin_width`), keyed by its lower edge in us, so a few hundred bins cover any
-    run and a long stall still gets its own. :meth:`text` is the form published on
-    /diagnostics, ``"us:count us:count ..."`` in increasing us, which ``bench`` parses and
-    subtracts between two snapshots to get the percentiles of any window.
-    """
-
-    def __init__(self):
-        self.counts = {}
-        self.total = 0
-
-    def add_ns(self, duration_ns):
-        us = duration_ns // 1000
-        key = us if us < 100 else us - us % bin_width(us)
-        counts = self.counts
-        counts[key] = counts.get(key, 0) + 1
-        self.total += 1
-
-    def text(self):
-        return ' '.join(f'{k}:{n}' for k, n in sorted(self.counts.items()))
-
-
-def bin_width(us):
-    """Width in us of :class:`MicrosecondHistogram`'s bin holding ``us``."""
-    return 1 if us < 100 else 10 if us < 1000 else 100 if us < 10000 else 1000
-
-
-@dataclass(frozen=True)
-class PlantSettings:
-    """The plant node's parameters (config/nodes.yaml ``plant_node``, config/axis.yaml)."""
-
-    axis: AxisParameters
-    rate_hz: float
-    clock_mode: str
-    command_timeout: float
-    duration: float
-    diagnostics_period: float
-    lockstep_timeout: float
-    lockstep_resend_period: float
-    lockstep_subscribers: int
-    realtime_loop: str
-    deadline_spin_margin: float
-    deadline_busy_wait: float
-    realtime_priority: int
-    lock_memory: bool
-    cpu_affinity: int
-
-    @classmethod
-    def from_parameters(cls, values):
-        priority, lock_memory, cpu_affinity = realtime_settings(values)
-        settings = cls(
-            axis=AxisParameters.from_parameters(values),
-            rate_hz=require(values, 'rate_hz'),
-            clock_mode=require(values, 'clock_mode', str),
-            command_timeout=require(values, 'command_timeout'),
-            duration=require(values, 'duration'),
-            diagnostics_period=require(values, 'diagnostics_period'),
-            lockstep_timeout=require(values, 'lockstep_timeout'),
-            lockstep_resend_period=require(values, 'lockstep_resend_period'),
-            lockstep_subscribers=require(values, 'lockstep_subscribers', int),
-            realtime_loop=require(values, 'realtime_loop', str),
-            deadline_spin_margin=require(values, 'deadline_spin_margin'),
-            deadline_busy_wait=require(values, 'deadline_busy_wait'),
-            realtime_priority=priority, lock_memory=lock_memory, cpu_affinity=cpu_affinity)
-        settings.validate()
-        return settings
-
-    def validate(self):
-        if not 0.0 < self.rate_hz <= 10000.0:
-            raise ConfigError(f'parameter "rate_hz" = {self.rate_hz!r}: must be in (0, 10000] Hz')
-        if self.clock_mode not in CLOCK_MODES:
-            raise ConfigError(f'parameter "clock_mode" = {self.clock_mode!r}: must be one of '
-                              + ', '.join(CLOCK_MODES))
-        check_durations(self, ('command_timeout', 'diagnostics_period', 'lockstep_timeout',
-                               'lockstep_resend_period'))
-        if not self.duration >= 0.0:
-            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        if self.lockstep_subscribers < 0:
-            raise ConfigError('parameter "lockstep_subscribers" must be >= 0')
-        if self.realtime_loop not in REALTIME_LOOPS:
-            raise ConfigError(f'parameter "realtime_loop" = {self.realtime_loop!r}: must be one '
-                              'of ' + ', '.join(REALTIME_LOOPS))
-        if not 0.0 <= self.deadline_spin_margin < 1.0 / self.rate_hz:
-            raise ConfigError('parameter "deadline_spin_margin" must be in [0, one period)')
-        if not 0.0 <= self.deadline_busy_wait <= self.deadline_spin_margin:
-            raise ConfigError(f'parameter "deadline_busy_wait" = {self.deadline_busy_wait!r}: '
-                              'must be in [0, deadline_spin_margin]')
-
-    @property
-    def period_ns(self):
-        return round(1e9 / self.rate_hz)
 
 
 class PlantNode(Node):
