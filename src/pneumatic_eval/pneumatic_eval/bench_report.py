@@ -225,10 +225,19 @@ def format_table(figures):
                      f'handshake {f["handshakes_per_s"]:.0f}/s = lockstep ceiling '
                      f'{f["lockstep_ceiling"]:.2f}x; CPU ping {_fmt(cpu.get("ping"), 3)} + pong '
                      f'{_fmt(cpu.get("pong"), 3)} = {_fmt(cpu.get("total"), 3)} cores')
+        recorded = f.get('recorded')
+        if recorded is not None:
+            rt, cpu = recorded['round_trip_us'], recorded['cpu_cores']
+            lines.append(f'  with a recorder (all reliable, 4 topics recorded): round trip p50 '
+                         f'{rt["p50"]:.0f} / p99 {rt["p99"]:.0f} us; CPU ping '
+                         f'{_fmt(cpu.get("ping"), 3)} + pong {_fmt(cpu.get("pong"), 3)} + '
+                         f'recorder {_fmt(cpu.get("recorder"), 3)} = '
+                         f'{_fmt(cpu.get("total"), 3)} cores')
         lines.append(f'  ours as multiples of the floor: latency p50 '
                      f'{_fmt(r.get("latency_us.p50"), 2)}x, p99 {_fmt(r.get("latency_us.p99"), 2)}x, '
                      f'lockstep {_fmt(r.get("lockstep.realtime_factor"), 2)}x, CPU '
-                     f'{_fmt(r.get("cpu.total"), 2)}x')
+                     f'{_fmt(r.get("cpu.total"), 2)}x (with a recorder '
+                     f'{_fmt(r.get("recorded.cpu.total"), 2)}x)')
     targets = figures['targets']
     checked = [t for t in targets if t['met'] is not None]
     lines.append(f'targets: {sum(t["met"] for t in checked)} of {len(checked)} met'

@@ -240,7 +240,8 @@ def realtime_ratios(ours, baseline):
 
 
 def floor_ratios(figures):
-    """Our realtime latency, lockstep factor and CPU as multiples of the floor's."""
+    """Our realtime latency, lockstep factor and CPU as multiples of the floor's (the CPU
+    also of the recorded phase's: the loop's whole message shape)."""
     floor = figures['floor']
     ours = get_path(figures, 'realtime.ours') or {}
     lockstep = figures.get('lockstep', {}).get('realtime_factor')
@@ -250,7 +251,9 @@ def floor_ratios(figures):
                                     floor['round_trip_us']['p99']),
             'lockstep.realtime_factor': ratio(lockstep, floor['lockstep_ceiling']),
             'cpu.total': ratio(get_path(ours, 'cpu.total'),
-                               get_path(floor, 'cpu_cores.total'))}
+                               get_path(floor, 'cpu_cores.total')),
+            'recorded.cpu.total': ratio(get_path(ours, 'cpu.total'),
+                                        get_path(floor, 'recorded.cpu_cores.total'))}
 
 
 

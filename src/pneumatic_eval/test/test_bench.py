@@ -300,12 +300,16 @@ def test_json_field_names_are_the_documented_ones():
 def test_floor_figures_and_our_figures_as_multiples_of_them():
     from pneumatic_eval import floor_benchmark
     floor = floor_benchmark.figures(np.array([200_000, 250_000, 300_000, 1_200_000]), 1, 2500.0,
-                                    0.125, 0.25)
+                                    0.125, 0.25, recorded=(np.array([400_000, 600_000]), 0,
+                                                           0.25, 0.125, 0.125))
     assert floor['round_trip_us']['p50'] == pytest.approx(275.0)
     assert floor['round_trip_us']['max'] == pytest.approx(1200.0)
     assert floor['late_share'] == 0.25 and floor['unanswered'] == 1
     assert floor['lockstep_ceiling'] == 2.5
     assert floor['cpu_cores'] == {'ping': 0.125, 'pong': 0.25, 'total': 0.375}
+    assert floor['recorded']['cpu_cores'] == {'ping': 0.25, 'pong': 0.125, 'recorder': 0.125,
+                                              'total': 0.5}
+    assert floor['recorded']['round_trip_us']['p50'] == pytest.approx(500.0)
     assert floor_benchmark.figures(np.array([1000]), 0, 1.0, 0.1, None)['cpu_cores'] == {
         'ping': 0.1, 'pong': None, 'total': None}
     figures = {'realtime': {'ours': {'latency_us': {'p50': 550.0, 'p99': 1000.0},
@@ -315,11 +319,14 @@ def test_floor_figures_and_our_figures_as_multiples_of_them():
     assert ratios['latency_us.p50'] == pytest.approx(2.0)
     assert ratios['lockstep.realtime_factor'] == pytest.approx(0.5)
     assert ratios['cpu.total'] == pytest.approx(2.0)
+    assert ratios['recorded.cpu.total'] == pytest.approx(1.5)
     floor['ratio'] = ratios
     table = bench_report.format_table({'floor': floor, 'targets': [], 'machine': {
         'cpus': 2, 'load_average_start': [0, 0, 0], 'load_average_end': [0, 0, 0]}})
     assert 'lockstep ceiling 2.50x' in table and 'p50 2.00x' in table
     assert 'CPU ping 0.125 + pong 0.250 = 0.375 cores' in table
+    assert 'CPU ping 0.250 + pong 0.125 + recorder 0.125 = 0.500 cores' in table
+    assert 'CPU 2.00x (with a recorder 1.50x)' in table
     assert all(math.isnan(v) for v in bench.floor_ratios({'floor': floor}).values())
 
 
