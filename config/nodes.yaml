@@ -130,6 +130,13 @@ smc_node:
     u_clamp_min: -10.0           # V
     u_clamp_max: 10.0            # V
 
+controller_node:
+  ros__parameters:
+    # The generic controller node: `law` (read-only) picks a law of the entry-point group
+    # pneumatic_controllers.laws (pid, fl, smc, or one another distribution installs). The
+    # law's parameters are its own section, <law>_node above (docs/controllers.md).
+    law: smc
+
 # Settings every node has (the controller.* group only matters to controllers).
 /**:
   ros__parameters:

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tools'))
 from free_domain import acquire  # noqa: E402
 
-from pneumatic_eval.bench_load import BusyLoad  # noqa: E402
+from pneumatic_eval.bench.load import BusyLoad  # noqa: E402
 from pneumatic_eval.processes import NodeProcess as _NodeProcess  # noqa: E402
 from pneumatic_eval.processes import executable, ros_environment  # noqa: E402,F401
 
@@ -80,3 +80,20 @@ class RosContext:
         self.executor.shutdown(timeout_sec=0.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def reference_trajectory(profile, points: int, spacing_ns: int = 1_000_000):
+    """A trajectory_msgs/JointTrajectory of ``profile`` (``evaluate(t) -> (y, dy, ddy,
+    dddy)``) at t = k * spacing_ns, k < points, stamped 0: the contract's reference (effort
+    = jerk), as a test standing in for reference_node publishes it."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from pneumatic_common import contract
+    msg = JointTrajectory(joint_names=[contract.JOINT_NAME])
+    for k in range(points):
+        y, dy, ddy, dddy = profile.evaluate(k * spacing_ns / 1e9)
+        msg.points.append(JointTrajectoryPoint(
+            positions=[y], velocities=[dy], accelerations=[ddy], effort=[dddy],
+            time_from_start=Duration(sec=0, nanosec=k * spacing_ns)))
+    return msg

@@ -36,7 +36,7 @@ from mcap.reader import make_reader
 from ros_harness import NodeProcess, acquire_domain
 from udp_relay import UdpRelay
 
-from pneumatic_plant import stop_signals
+from pneumatic_common import stop_signals
 
 pytestmark = pytest.mark.ros
 

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pneumatic_eval import bag_reader, compare, trial
+from pneumatic_common.params import load_parameters
+from pneumatic_eval import bag_reader, compare, compare_trial, trial
 from pneumatic_eval.processes import executable, ros_environment
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import load_parameters
 
 TRIAL_S = 4.0
 STEADY_AFTER_S = 2.0
@@ -42,8 +42,7 @@ def evaluate(bag: Path):
     """(Evaluation, metrics as a dict) of a bag, as analyze computes them."""
     axis = AxisParameters.from_parameters(load_parameters('evaluator_node'))
     recording = bag_reader.read_bag(bag)
-    evaluation = trial.evaluate(recording.trial, axis.conductance_max, axis.voltage_max,
-                                STEADY_AFTER_S)
+    evaluation = trial.evaluate(recording.trial, axis.valve, STEADY_AFTER_S)
     return evaluation, evaluation.metrics.as_dict()
 
 
@@ -132,8 +131,8 @@ def test_bad_options_are_refused_with_the_reason(argv, words, capsys):
 
 
 def test_realtime_priority_arguments_put_the_recorder_above_the_loop():
-    assert all(args == [] for args in compare.realtime_arguments(0).values())
-    args = compare.realtime_arguments(60)
+    assert all(args == [] for args in compare_trial.realtime_arguments(0).values())
+    args = compare_trial.realtime_arguments(60)
     priorities = {role: int(a[1].split(':=')[1]) for role, a in args.items()}
     assert priorities == {'recorder': 75, 'plant': 70, 'reference': 65, 'controller': 60}
     locked = {role for role, a in args.items() if a[2:] == ['-p', 'lock_memory:=true']}

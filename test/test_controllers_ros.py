@@ -22,12 +22,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 import ros_harness
 
-from pneumatic_plant import interfaces
-from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import load_parameters
-from pneumatic_controllers import closed_loop, feedback_linearization, pid, sliding_mode
+from pneumatic_common import contract
+from pneumatic_common.params import load_parameters
+from pneumatic_common.reference_buffer import ReferenceBuffer
+from pneumatic_controllers import laws, pid
 from pneumatic_controllers.profiles import Sine
-from pneumatic_controllers.trajectory import ReferenceBuffer
+from pneumatic_eval import closed_loop, paper
+from pneumatic_plant.model import AxisParameters
 
 pytestmark = pytest.mark.ros
 
@@ -36,8 +37,10 @@ MS = 1_000_000
 HORIZON_POINTS = round(load_parameters('reference_node')['horizon']
                        / load_parameters('reference_node')['sample_period']) + 1
 TRIAL_HISTORY_DEPTH = 20000     # > every message of one topic in the longest trial here
-LAWS = {'pid_node': pid, 'fl_node': feedback_linearization, 'smc_node': sliding_mode}
-PAPER_MAX_ERROR = {'pid_node': 5.7e-3, 'fl_node': 1.5e-3, 'smc_node': 0.4e-3}
+#: node -> the largest error the paper reports for its law (PID: the conclusions' 5.7 mm).
+PAPER_MAX_ERROR = {laws.node_name(name): figures.get('max_error_conclusions_m',
+                                                     figures['max_error_m'])
+                   for name, figures in paper.REPORTED.items()}
 
 
 class LoopRecorder:
@@ -59,20 +62,20 @@ class LoopRecorder:
         self.command_count = 0
         self.reference = ReferenceBuffer()
         self.diagnostics = {}
-        qos = interfaces.control_subscriber_qos(reliable=True, depth=TRIAL_HISTORY_DEPTH)
+        qos = contract.control_subscriber_qos(reliable=True, depth=TRIAL_HISTORY_DEPTH)
         self._subscriptions = [
-            node.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command, qos),
-            node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state, qos),
+            node.create_subscription(JointState, contract.COMMAND_TOPIC, self._on_command, qos),
+            node.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, qos),
             *(node.create_subscription(
                 FluidPressure, topic, lambda msg, store=store: store.__setitem__(
-                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure), qos)
-              for topic, store in zip(interfaces.PRESSURE_TOPICS, self.pressures)),
+                    contract.stamp_to_ns(msg.header.stamp), msg.fluid_pressure), qos)
+              for topic, store in zip(contract.PRESSURE_TOPICS, self.pressures)),
             # As deep as the sample topics: with the contract's depth 10 a recorder 0.5 s
             # behind lost reference messages, and the error was then taken against a
             # reference interpolated across the gap (62 mm "max |e|" under load).
-            node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
+            node.create_subscription(JointTrajectory, contract.REFERENCE_TOPIC,
                                      self._on_reference, qos),
-            node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+            node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                      self._on_diagnostics, 10),
         ]
 
@@ -87,13 +90,13 @@ class LoopRecorder:
 
     def _on_command(self, msg):
         self.command_count += 1
-        self.commands.setdefault(interfaces.stamp_to_ns(msg.header.stamp), msg.effort[0])
+        self.commands.setdefault(contract.stamp_to_ns(msg.header.stamp), msg.effort[0])
 
     def _on_state(self, msg):
-        self.positions[interfaces.stamp_to_ns(msg.header.stamp)] = msg.position[0]
+        self.positions[contract.stamp_to_ns(msg.header.stamp)] = msg.position[0]
 
     def _on_reference(self, msg):
-        start = interfaces.stamp_to_ns(msg.header.stamp)
+        start = contract.stamp_to_ns(msg.header.stamp)
         points = msg.points
         self.reference.insert(
             [start + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
@@ -110,8 +113,11 @@ class LoopRecorder:
         self.node.destroy_node()
 
 
-def run_lockstep(ros, launch, law, duration, behind=False):
+def run_lockstep(ros, launch, law, duration, behind=False, command=None):
     """One lockstep trial of ``duration`` s; returns (recorder, [commands of stamps 0, 1 ms, ...]).
+
+    ``law``: the controller's node name, also its executable unless ``command`` (the
+    executable and its arguments) is given.
 
     ``behind``: the recorder takes no message until the plant has finished (a recorder
     that falls behind on a loaded machine, at its worst)."""
@@ -119,9 +125,9 @@ def run_lockstep(ros, launch, law, duration, behind=False):
     node = recorder.node
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
                        '-p', 'use_sim_time:=true')
-    controller = launch('pneumatic_controllers', law)
+    controller = launch('pneumatic_controllers', *(command or (law,)))
     discovered = recorder.spin_until(
-        lambda: recorder.matched() and node.count_subscribers(interfaces.STATE_TOPIC) >= 2,
+        lambda: recorder.matched() and node.count_subscribers(contract.STATE_TOPIC) >= 2,
         timeout=60)  # state: ours and the controller's
     assert discovered, reference.output() + controller.output()
     # The plant starts once the controller and this recorder subscribe to its samples.
@@ -156,14 +162,14 @@ def steady_state_error(recorder, steps):
 
 
 def offline_commands(law, duration):
-    """The same loop without ROS (pneumatic_controllers.closed_loop)."""
+    """The same loop without ROS (pneumatic_eval.closed_loop)."""
     plant = AxisParameters.from_parameters(load_parameters('plant_node'))
-    controller = LAWS[law].from_parameters(load_parameters(law))
+    controller = laws.build(law.removesuffix('_node'), load_parameters(law))
     result = closed_loop.run(controller, Sine(0.15, 1.0, 0.25), plant, duration)
     return result.voltage.tolist()
 
 
-@pytest.mark.parametrize('law', ['pid_node', 'fl_node', 'smc_node'])
+@pytest.mark.parametrize('law', sorted(PAPER_MAX_ERROR))
 def test_each_controller_tracks_the_paper_sine_in_lockstep(ros, launch, law):
     duration = 5.0
     recorder, commands = run_lockstep(ros, launch, law, duration)
@@ -178,6 +184,13 @@ def test_each_controller_tracks_the_paper_sine_in_lockstep(ros, launch, law):
     # The node adds nothing to the law: the commands are those of the ROS-free loop.
     assert commands == offline_commands(law, duration)
     assert counters.get('invalid_samples') == '0'
+
+
+def test_in_lockstep_controller_node_runs_a_law_by_name_as_its_own_node_does(ros, launch):
+    # controller_node -p law:=fl under fl_node's name: the commands of fl's ROS-free loop.
+    _, commands = run_lockstep(ros, launch, 'fl_node', 2.0, command=(
+        'controller_node', '--ros-args', *laws.node_arguments('fl')))
+    assert commands == offline_commands('fl_node', 2.0)
 
 
 def test_a_recorder_that_falls_behind_still_gets_the_whole_reference(ros, launch):
@@ -203,17 +216,17 @@ class ScriptedPlant:
 
     def __init__(self, ros):
         node = ros.node
-        qos = interfaces.sample_publisher_qos()
-        self.state_pub = node.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+        qos = contract.sample_publisher_qos()
+        self.state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, qos)
         self.pressure_pubs = [node.create_publisher(FluidPressure, topic, qos)
-                              for topic in interfaces.PRESSURE_TOPICS]
-        self.reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                                   interfaces.reference_publisher_qos())
+                              for topic in contract.PRESSURE_TOPICS]
+        self.reference_pub = node.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
+                                                   contract.reference_publisher_qos())
         self.commands, self.terms = [], []
         self.command_sub = node.create_subscription(
-            JointState, interfaces.COMMAND_TOPIC,
-            lambda msg: self.commands.append((interfaces.stamp_to_ns(msg.header.stamp),
-                                              msg.effort[0])), interfaces.recorder_subscriber_qos())
+            JointState, contract.COMMAND_TOPIC,
+            lambda msg: self.commands.append((contract.stamp_to_ns(msg.header.stamp),
+                                              msg.effort[0])), contract.recorder_subscriber_qos())
         self.terms_sub = node.create_subscription(
             JointState, '/pid_node/terms', lambda msg: self.terms.append(msg), 10)
 
@@ -224,24 +237,18 @@ class ScriptedPlant:
             and self.terms_sub.get_publisher_count() >= 1
 
     def publish_reference(self, profile, points):
-        msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
-        for k in range(points):
-            y, dy, ddy, dddy = profile.evaluate(k * MS / 1e9)
-            msg.points.append(JointTrajectoryPoint(
-                positions=[y], velocities=[dy], accelerations=[ddy], effort=[dddy],
-                time_from_start=Duration(sec=0, nanosec=k * MS)))
-        self.reference_pub.publish(msg)
+        self.reference_pub.publish(ros_harness.reference_trajectory(profile, points, MS))
 
     def publish(self, stamp, part, sample):
         y, dy, p1, p2 = sample
         if part == 'state':
-            msg = JointState(name=[interfaces.JOINT_NAME], position=[y], velocity=[dy])
-            interfaces.set_stamp(msg.header.stamp, stamp)
+            msg = JointState(name=[contract.JOINT_NAME], position=[y], velocity=[dy])
+            contract.set_stamp(msg.header.stamp, stamp)
             self.state_pub.publish(msg)
         else:
-            index = int(part[1]) - 1
+            index = contract.SAMPLE_ROLES.index(part) - 1     # pressure_1 -> 0
             msg = FluidPressure(fluid_pressure=(p1, p2)[index])
-            interfaces.set_stamp(msg.header.stamp, stamp)
+            contract.set_stamp(msg.header.stamp, stamp)
             self.pressure_pubs[index].publish(msg)
 
 
@@ -274,7 +281,7 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     # does until it is answered: the node's own subscriptions may match after ours.
     for _ in range(20):
         plant.publish_reference(profile, 100)
-        for part in ('p2', 'state', 'p1'):
+        for part in ('pressure_2', 'state', 'pressure_1'):
             plant.publish(0, part, samples[0])
         if ros.spin_until(lambda: plant.commands, timeout=0.5):
             break
@@ -288,39 +295,39 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
 
     # Samples 1 and 2 interleaved; sample 2's last part only once 1 is answered (were 2
     # complete first, 1 would be dropped as superseded: topics do not keep an order).
-    for stamp, part in ((MS, 'state'), (2 * MS, 'p1'), (MS, 'p2'), (2 * MS, 'state'),
-                        (MS, 'p1')):
+    for stamp, part in ((MS, 'state'), (2 * MS, 'pressure_1'), (MS, 'pressure_2'),
+                        (2 * MS, 'state'), (MS, 'pressure_1')):
         plant.publish(stamp, part, samples[stamp // MS])
     assert ros.spin_until(lambda: len(new_commands()) >= 1, timeout=10), controller.output()
-    plant.publish(2 * MS, 'p2', samples[2])
+    plant.publish(2 * MS, 'pressure_2', samples[2])
     assert ros.spin_until(lambda: len(new_commands()) >= 2, timeout=10), controller.output()
     expected = [(MS, expect(MS, samples[1], 1e-3)), (2 * MS, expect(2 * MS, samples[2], 1e-3))]
     assert new_commands() == expected
 
     # A re-sent sample (even with other values) gets the cached command, the law untouched.
-    for part in ('state', 'p1', 'p2'):
+    for part in ('state', 'pressure_1', 'pressure_2'):
         plant.publish(MS, part, samples[5])
     assert ros.spin_until(lambda: len(new_commands()) >= 3, timeout=10)
     assert new_commands()[2] == expected[0]
-    for part in ('state', 'p1', 'p2'):
+    for part in ('state', 'pressure_1', 'pressure_2'):
         plant.publish(3 * MS, part, samples[3])
     assert ros.spin_until(lambda: len(new_commands()) >= 4, timeout=10)
     assert new_commands()[3] == (3 * MS, expect(3 * MS, samples[3], 1e-3))
 
     # NaN in a pressure: 0 V, and the law's memory is unchanged (checked by sample 5).
     bad = (samples[4][0], samples[4][1], math.nan, samples[4][3])
-    for part in ('state', 'p1', 'p2'):
+    for part in ('state', 'pressure_1', 'pressure_2'):
         plant.publish(4 * MS, part, bad)
     assert ros.spin_until(lambda: len(new_commands()) >= 5, timeout=10)
     assert new_commands()[4] == (4 * MS, 0.0)
-    for part in ('state', 'p1', 'p2'):
+    for part in ('state', 'pressure_1', 'pressure_2'):
         plant.publish(5 * MS, part, samples[5])
     assert ros.spin_until(lambda: len(new_commands()) >= 6, timeout=10)
     assert new_commands()[5] == (5 * MS, expect(5 * MS, samples[5], 1e-3))
 
     # Terms: one JointState per sample (decimation 1), stamped with the sample.
     def terms_of(stamp):
-        return [m for m in plant.terms if interfaces.stamp_to_ns(m.header.stamp) == stamp]
+        return [m for m in plant.terms if contract.stamp_to_ns(m.header.stamp) == stamp]
 
     assert ros.spin_until(lambda: terms_of(5 * MS), timeout=10)
     assert [len(terms_of(k * MS)) for k in range(1, 6)] == [1] * 5   # none for the repeat
@@ -342,10 +349,10 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
 
     # Bytes that do not decode (the subscriptions are raw): dropped and counted, no command.
     counters = {}
-    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+    ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, lambda msg: [
         counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'pid_node: control'], 10)
-    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME], points=[
+    reference = JointTrajectory(joint_names=[contract.JOINT_NAME], points=[
         JointTrajectoryPoint(positions=[0.2], velocities=[0.0], accelerations=[0.0],
                              effort=[0.0], time_from_start=Duration(nanosec=k * MS))
         for k in range(10)])
@@ -368,11 +375,11 @@ def test_in_lockstep_the_stale_timeout_never_answers_with_0_v(ros, launch, known
     if known_by == 'use_sim_time':
         args += ['-p', 'use_sim_time:=true']
     else:
-        ros.node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
-                                  interfaces.clock_publisher_qos())
+        ros.node.create_publisher(Clock, contract.CLOCK_TOPIC,
+                                  contract.clock_publisher_qos())
     controller = launch('pneumatic_controllers', 'pid_node', '--ros-args', *args)
     reports = []
-    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+    ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, lambda msg: [
         reports.append({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'pid_node: control'], 10)
     assert ros.spin_until(plant.matched, timeout=60), controller.output()
@@ -383,7 +390,7 @@ def test_in_lockstep_the_stale_timeout_never_answers_with_0_v(ros, launch, known
     assert expected[1] != 0.0
     for _ in range(20):            # re-sent until answered, as the lockstep plant does
         plant.publish_reference(profile, 100)
-        for part in ('state', 'p1', 'p2'):
+        for part in ('state', 'pressure_1', 'pressure_2'):
             plant.publish(0, part, sample)
         if ros.spin_until(lambda: plant.commands, timeout=0.5):
             break
@@ -409,15 +416,20 @@ def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, laun
     # The first run: samples at 0..149 ms (the PID integrates), re-sent until answered.
     for _ in range(20):
         plant.publish_reference(profile, 300)
-        for part in ('state', 'p1', 'p2'):
+        for part in ('state', 'pressure_1', 'pressure_2'):
             plant.publish(0, part, sample)
         if ros.spin_until(lambda: plant.commands, timeout=0.5):
             break
     assert plant.commands, controller.output()
+    # Samples travel best effort (the contract): as a lockstep plant does, a sample not
+    # answered is sent again (the controller answers a repeat with the same command).
     for k in range(1, 150):
-        for part in ('state', 'p1', 'p2'):
-            plant.publish(k * MS, part, sample)
-        assert ros.spin_until(lambda: plant.commands[-1][0] == k * MS, timeout=10), k
+        for _ in range(20):
+            for part in ('state', 'pressure_1', 'pressure_2'):
+                plant.publish(k * MS, part, sample)
+            if ros.spin_until(lambda: plant.commands[-1][0] == k * MS, timeout=0.5):
+                break
+        assert plant.commands[-1][0] == k * MS, k
     # The restart: stamp 0 again, its pressures before its state.
     fresh = pid.from_parameters(load_parameters('pid_node'))
     expected = fresh.update(sample, profile.evaluate(0.0), 0.0)[0]
@@ -425,15 +437,16 @@ def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, laun
     # The new run's reference is re-sent while its first sample waits, as reference_node
     # does while simulated time stands still (one message around the restart was once not
     # enough: docs/controllers.md, restarts).
-    plant.publish_reference(profile, 100)
-    for part in ('p1', 'p2', 'state'):
-        plant.publish(0, part, sample)
+    def restart_answers():        # a late repeat of the last sample's command may come first
+        return [command for command in plant.commands[answered:] if command[0] == 0]
     for _ in range(20):
-        if ros.spin_until(lambda: len(plant.commands) > answered, timeout=0.5):
-            break
         plant.publish_reference(profile, 100)
-    assert len(plant.commands) > answered, controller.output()
-    assert plant.commands[answered] == (0, expected)
+        for part in ('pressure_1', 'pressure_2', 'state'):
+            plant.publish(0, part, sample)
+        if ros.spin_until(restart_answers, timeout=0.5):
+            break
+    assert restart_answers(), controller.output()
+    assert restart_answers()[0] == (0, expected)
     assert 'the plant restarted' in controller.output()
 
 
@@ -443,12 +456,12 @@ def test_the_reference_buffer_stays_bounded_without_samples(ros, launch):
     controller = launch('pneumatic_controllers', 'pid_node', '--ros-args')
     assert ros.spin_until(plant.matched, timeout=60), controller.output()
     counters = {}
-    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+    ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, lambda msg: [
         counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'pid_node: control'], 10)
     # 3 s of reference, 1 ms points, in one message (a burst of messages could overwrite
     # each other in the subscription's history of 10 before the node takes them).
-    msg = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    msg = JointTrajectory(joint_names=[contract.JOINT_NAME])
     msg.points = [JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
                                        effort=[0.0], time_from_start=Duration(
                                            sec=j // 1000, nanosec=(j % 1000) * MS))
@@ -464,11 +477,11 @@ def test_the_reference_buffer_stays_bounded_without_samples(ros, launch):
 
 def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
     node = ros.node
-    clock_pub = node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
-                                      interfaces.clock_publisher_qos())
+    clock_pub = node.create_publisher(Clock, contract.CLOCK_TOPIC,
+                                      contract.clock_publisher_qos())
     messages = []
-    subscription = node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                            messages.append, interfaces.reference_subscriber_qos())
+    subscription = node.create_subscription(JointTrajectory, contract.REFERENCE_TOPIC,
+                                            messages.append, contract.reference_subscriber_qos())
     reference = launch('pneumatic_controllers', 'reference_node', '--ros-args',
                        '-p', 'use_sim_time:=true')
     # /clock has two subscribers in the node: rclpy's time source and the node's own.
@@ -477,14 +490,14 @@ def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
 
     def tick(ns):
         msg = Clock()
-        interfaces.set_stamp(msg.clock, ns)
+        contract.set_stamp(msg.clock, ns)
         clock_pub.publish(msg)
 
     tick(0)
     assert ros.spin_until(lambda: messages, timeout=10), reference.output()
     first = messages[0]
-    assert interfaces.stamp_to_ns(first.header.stamp) == 0
-    assert list(first.joint_names) == [interfaces.JOINT_NAME]
+    assert contract.stamp_to_ns(first.header.stamp) == 0
+    assert list(first.joint_names) == [contract.JOINT_NAME]
     offsets = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
                for p in first.points]
     assert offsets == [k * MS for k in range(HORIZON_POINTS)]   # [0, horizon] every 1 ms
@@ -500,9 +513,9 @@ def test_reference_node_follows_clock_from_the_first_tick(ros, launch):
     count = len(messages)
     tick(30 * MS)
     tick(61 * MS)
-    assert ros.spin_until(lambda: any(interfaces.stamp_to_ns(m.header.stamp) == 61 * MS
+    assert ros.spin_until(lambda: any(contract.stamp_to_ns(m.header.stamp) == 61 * MS
                                       for m in messages[count:]), timeout=10)
-    latest = [m for m in messages if interfaces.stamp_to_ns(m.header.stamp) == 61 * MS][0]
+    latest = [m for m in messages if contract.stamp_to_ns(m.header.stamp) == 61 * MS][0]
     assert len(latest.points) == HORIZON_POINTS
 
 
@@ -522,12 +535,12 @@ def test_a_bad_parameter_stops_the_node_with_its_name(launch, package_node, args
 
 def test_reference_node_in_realtime_publishes_on_the_system_clock_grid(ros, launch):
     messages = []
-    subscription = ros.node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                                messages.append, interfaces.reference_subscriber_qos())
+    subscription = ros.node.create_subscription(JointTrajectory, contract.REFERENCE_TOPIC,
+                                                messages.append, contract.reference_subscriber_qos())
     reference = launch('pneumatic_controllers', 'reference_node')
     assert ros.spin_until(lambda: len(messages) >= 2, timeout=60), reference.output()
     assert subscription.get_publisher_count() == 1
-    stamps = [interfaces.stamp_to_ns(m.header.stamp) for m in messages[:2]]
+    stamps = [contract.stamp_to_ns(m.header.stamp) for m in messages[:2]]
     assert all(stamp % MS == 0 for stamp in stamps)                 # the 1 ms grid
     assert stamps[1] > stamps[0] > 10 ** 18         # system time (after 2001), not from 0
     for msg in messages[:2]:

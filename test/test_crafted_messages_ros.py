@@ -2,7 +2,7 @@
 
 A reference of 48 KB declaring 6000 joints and 1000 points used to make a controller
 allocate its (4, points, joints) arrays before refusing it (issue 10, item 7).
-The decoders' bounds are tested in src/pneumatic_eval/test/test_cdr.py; this test checks
+The decoders' bounds are tested in src/pneumatic_common/test/test_cdr.py; this test checks
 the node's peak memory (VmHWM) around one such message.
 """
 import struct
@@ -12,7 +12,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import cdr, interfaces
+from pneumatic_common import cdr, cdr_encode, contract
 
 pytestmark = pytest.mark.ros
 
@@ -42,11 +42,11 @@ def memory_kb(pid):
 
 def test_a_crafted_reference_is_refused_without_growing_the_controller(ros, launch):
     counters = {}
-    ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, lambda msg: [
+    ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, lambda msg: [
         counters.update({kv.key: kv.value for kv in s.values}) for s in msg.status
         if s.name == 'smc_node: control'], 10)
-    publisher = ros.node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                          interfaces.reference_publisher_qos())
+    publisher = ros.node.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
+                                          contract.reference_publisher_qos())
     controller = launch('pneumatic_controllers', 'smc_node')
     assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1
                           and 'references_received' in counters, timeout=60), \
@@ -54,7 +54,7 @@ def test_a_crafted_reference_is_refused_without_growing_the_controller(ros, laun
     # A valid reference first: what decoding one costs once is in the idle figure.
     times = np.arange(101) * 1_000_000
     values = np.zeros((101, 1))
-    publisher.publish(cdr.encode_joint_trajectory(0, [interfaces.JOINT_NAME], times,
+    publisher.publish(cdr_encode.encode_joint_trajectory(0, [contract.JOINT_NAME], times,
                                                   values, values, values, values))
     assert ros.spin_until(lambda: counters.get('references_received') == '1', timeout=20), \
         str(counters) + controller.output()

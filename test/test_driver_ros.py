@@ -31,12 +31,13 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from udp_relay import LOOPBACK, UdpRelay, free_ports
+
+from pneumatic_common import contract
+from pneumatic_common.params import load_parameters
 from pneumatic_plant import device_protocol as protocol
-from pneumatic_plant import interfaces
 from pneumatic_plant.device_protocol import SensorStatus
 from pneumatic_plant.model import AxisParameters, pneumatic_force
-from pneumatic_plant.params import load_parameters
-from udp_relay import LOOPBACK, UdpRelay, free_ports
 
 pytestmark = pytest.mark.ros
 
@@ -71,23 +72,23 @@ class Topics:
         self.voltage = None       # V answering every sample (open loop), before target
         self.reference = {}       # stamp ns -> position, from reference_node
         self.command_pub = node.create_publisher(
-            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+            JointState, contract.COMMAND_TOPIC, contract.sample_publisher_qos())
         # Like a controller: a shallow queue, so a busy test process answers fresh samples.
-        node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
-                                 interfaces.control_subscriber_qos())
-        for i, topic in enumerate(interfaces.PRESSURE_TOPICS if pressures else ()):
+        node.create_subscription(JointState, contract.STATE_TOPIC, self._on_state,
+                                 contract.control_subscriber_qos())
+        for i, topic in enumerate(contract.PRESSURE_TOPICS if pressures else ()):
             node.create_subscription(
                 FluidPressure, topic,
                 lambda msg, i=i: self.pressures[i].__setitem__(
-                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
-                interfaces.recorder_subscriber_qos())
-        node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+                    contract.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
+                contract.recorder_subscriber_qos())
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                  self._on_diagnostics, 10)
-        node.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                 self._on_reference, interfaces.reference_subscriber_qos())
+        node.create_subscription(JointTrajectory, contract.REFERENCE_TOPIC,
+                                 self._on_reference, contract.reference_subscriber_qos())
 
     def _on_state(self, msg):
-        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        stamp = contract.stamp_to_ns(msg.header.stamp)
         y, v = msg.position[0], msg.velocity[0]
         self.states[stamp] = (y, v, msg.effort[0])
         self.recent.append(y)
@@ -96,7 +97,7 @@ class Topics:
         if self.voltage is not None or self.target is not None:
             voltage = self.voltage if self.voltage is not None else \
                 max(-10.0, min(10.0, self.KP * (self.target - y) - self.KD * v))
-            cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
+            cmd = JointState(name=[contract.VALVE_NAME], effort=[voltage])
             cmd.header.stamp = msg.header.stamp
             self.command_pub.publish(cmd)
 
@@ -109,7 +110,7 @@ class Topics:
                 self.reports += 1
 
     def _on_reference(self, msg):
-        start = interfaces.stamp_to_ns(msg.header.stamp)
+        start = contract.stamp_to_ns(msg.header.stamp)
         for point in msg.points:
             offset = point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
             self.reference[start + offset] = point.positions[0]

@@ -14,10 +14,10 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from pneumatic_eval import bag_reader
+from pneumatic_common import cdr, contract
+from pneumatic_eval import bag_metadata, bag_reader
 from pneumatic_eval.polled_subscription import PolledSubscription
 from pneumatic_eval.processes import executable
-from pneumatic_plant import cdr, interfaces
 
 pytestmark = pytest.mark.ros
 
@@ -27,7 +27,7 @@ class Diagnostics:
 
     def __init__(self, ros):
         self.latest = {}
-        ros.node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+        ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                      self._on_array, 50)
 
     def _on_array(self, msg):
@@ -181,6 +181,7 @@ def test_lockstep_trial_is_recorded_whole_and_online_equals_offline(ros, launch,
     # The index the node computed online is the one analyze computes from the bag.
     offline = analyze_json(bag, tmp_path)
     assert report['metrics'] == offline['metrics']
+    assert offline['parameters_from'] == dict.fromkeys(bag_metadata.RECORDED, 'bag')
     assert report['metrics']['samples'] == 1001
     assert report['metrics']['unmatched_command'] == 0
     assert 0.0 < report['metrics']['I_eu'] < 0.1
@@ -198,21 +199,21 @@ def test_in_lockstep_the_recorder_subscribes_to_state_only_once_it_hears_the_res
     bag = tmp_path / 'gated'
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'use_sim_time:=true')
-    qos = interfaces.sample_publisher_qos()
+    qos = contract.sample_publisher_qos()
     node = ros.node
     from rosgraph_msgs.msg import Clock
-    state_pub = node.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
+    state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, qos)
     others = [node.create_publisher(FluidPressure, topic, qos)
-              for topic in interfaces.PRESSURE_TOPICS]
-    others.append(node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos))
-    others.append(node.create_publisher(Clock, interfaces.CLOCK_TOPIC,
-                                        interfaces.clock_publisher_qos()))
+              for topic in contract.PRESSURE_TOPICS]
+    others.append(node.create_publisher(JointState, contract.COMMAND_TOPIC, qos))
+    others.append(node.create_publisher(Clock, contract.CLOCK_TOPIC,
+                                        contract.clock_publisher_qos()))
     # Every stream but the reference is heard: the recorder must not take state yet.
     assert ros.spin_until(lambda: all(p.get_subscription_count() for p in others), 30), \
         evaluator.output()
     assert state_pub.get_subscription_count() == 0
-    reference_pub = node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                          interfaces.reference_publisher_qos())
+    reference_pub = node.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
+                                          contract.reference_publisher_qos())
     assert ros.spin_until(lambda: state_pub.get_subscription_count() == 1, 30), \
         evaluator.output()
     assert reference_pub.get_subscription_count() == 1
@@ -245,15 +246,15 @@ def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
 
 def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
     node = ros.node
-    qos = interfaces.recorder_subscriber_qos()
+    qos = contract.recorder_subscriber_qos()
     polled = PolledSubscription(node, JointState, 'polled_test', qos)
     assert polled.topic_name == '/polled_test'
     pub = node.create_publisher(JointState, 'polled_test', qos)
     assert ros.spin_until(lambda: pub.get_subscription_count() == 1, 30)
     sent = []
     for k in range(50):
-        msg = JointState(name=[interfaces.JOINT_NAME], position=[float(k)])
-        interfaces.set_stamp(msg.header.stamp, k)
+        msg = JointState(name=[contract.JOINT_NAME], position=[float(k)])
+        contract.set_stamp(msg.header.stamp, k)
         sent.append(time.time_ns())
         pub.publish(msg)
     taken = []
@@ -267,20 +268,20 @@ def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
 
 
 def _sample_publishers(ros):
-    qos = interfaces.sample_publisher_qos()
+    qos = contract.sample_publisher_qos()
     node = ros.node
-    return (node.create_publisher(JointState, interfaces.STATE_TOPIC, qos),
-            node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos),
-            node.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                  interfaces.reference_publisher_qos()))
+    return (node.create_publisher(JointState, contract.STATE_TOPIC, qos),
+            node.create_publisher(JointState, contract.COMMAND_TOPIC, qos),
+            node.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
+                                  contract.reference_publisher_qos()))
 
 
 def _publish(publishers, first, last):
     """Samples first..last-1 (1 ms apart) with their commands, and a reference covering
     them."""
     state_pub, command_pub, reference_pub = publishers
-    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
-    interfaces.set_stamp(reference.header.stamp, first * 1_000_000)
+    reference = JointTrajectory(joint_names=[contract.JOINT_NAME])
+    contract.set_stamp(reference.header.stamp, first * 1_000_000)
     for k in range(last - first):
         point = JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
                                      effort=[0.0])
@@ -288,10 +289,10 @@ def _publish(publishers, first, last):
         reference.points.append(point)
     reference_pub.publish(reference)
     for k in range(first, last):
-        state = JointState(name=[interfaces.JOINT_NAME], position=[0.25 + 1e-3 * (k % 2)],
+        state = JointState(name=[contract.JOINT_NAME], position=[0.25 + 1e-3 * (k % 2)],
                            velocity=[0.0], effort=[0.0])
-        interfaces.set_stamp(state.header.stamp, k * 1_000_000)
-        command = JointState(name=[interfaces.VALVE_NAME], effort=[1.0])
+        contract.set_stamp(state.header.stamp, k * 1_000_000)
+        command = JointState(name=[contract.VALVE_NAME], effort=[1.0])
         command.header.stamp = state.header.stamp
         state_pub.publish(state)
         command_pub.publish(command)
@@ -366,7 +367,7 @@ def test_in_realtime_the_duration_counts_from_the_first_command(ros, launch, tmp
                        '-p', 'duration:=0.5', '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
     silent = ros.node.create_publisher(JointState, 'unused_commands',
-                                       interfaces.sample_publisher_qos())
+                                       contract.sample_publisher_qos())
     _publish((state_pub, silent, reference_pub), 0, 300)     # no command yet: 300 ms
     assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /state')
                           == '300', timeout=30), diagnostics.latest
@@ -391,17 +392,17 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
     diagnostics = Diagnostics(ros)
     levels = []
     ros.node.create_subscription(
-        DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+        DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
         lambda msg: levels.extend((s.level, s.message) for s in msg.status
                                   if s.name.startswith('evaluator_node')), 50)
     state_pub, _, reference_pub = _sample_publishers(ros)
-    qos = interfaces.sample_publisher_qos()
+    qos = contract.sample_publisher_qos()
     pressure_pubs = [ros.node.create_publisher(FluidPressure, topic, qos)
-                     for topic in interfaces.PRESSURE_TOPICS]
+                     for topic in contract.PRESSURE_TOPICS]
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'metrics_period:=0.1')
     assert _matched(ros, [state_pub, reference_pub, *pressure_pubs]), evaluator.output()
-    reference = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    reference = JointTrajectory(joint_names=[contract.JOINT_NAME])
     for k in range(300):
         point = JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
                                      effort=[0.0])
@@ -409,9 +410,9 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
         reference.points.append(point)
     reference_pub.publish(reference)
     for k in range(300):
-        state = JointState(name=[interfaces.JOINT_NAME], position=[0.25], velocity=[0.0],
+        state = JointState(name=[contract.JOINT_NAME], position=[0.25], velocity=[0.0],
                            effort=[0.0])
-        interfaces.set_stamp(state.header.stamp, k * 1_000_000)
+        contract.set_stamp(state.header.stamp, k * 1_000_000)
         state_pub.publish(state)
         for pub in pressure_pubs:
             pressure = FluidPressure(fluid_pressure=3.5e5)
@@ -420,7 +421,8 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
     assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /state')
                           == '300', timeout=30), diagnostics.latest
     assert diagnostics.value('evaluator_node', 'missing_topics') == 'command'
-    assert diagnostics.value('evaluator_node', 'I(e,u)') == 'None'
+    assert diagnostics.value('evaluator_node', 'I_eu') == \
+        "n/a: /valve/command missing (the evaluator's warnings say why)"
     assert ros.spin_until(lambda: any(level == DiagnosticStatus.ERROR
                                       and 'missing /valve/command' in message
                                       for level, message in levels), timeout=10), levels
@@ -442,7 +444,8 @@ def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
     diagnostics = Diagnostics(ros)
     publishers = _sample_publishers(ros)
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
-                       '-p', 'metrics_period:=0.1', '-p', 'chunk_size:=65536')
+                       '-p', 'metrics_period:=0.1', '-p', 'chunk_size:=65536',
+                       '-p', 'valve.conductance_max:=2e-7')
     assert _matched(ros, publishers), evaluator.output()
     _publish(publishers, 0, 2000)
     _recorded(ros, diagnostics, 2000)
@@ -470,6 +473,9 @@ def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
             counts.values())
     stamps = bag_reader.read_bag(bag).trial.state.stamp_ns
     assert np.array_equal(stamps, np.arange(stamps.size) * 1_000_000)
+    # The valve it recorded with survives the kill and the repair (analyze uses it).
+    assert bag_metadata.recorded_parameters(bag) == {
+        'valve.conductance_max': 2e-7, 'valve.voltage_max': 10.0, 'steady_state_after': 1.0}
 
 
 @pytest.mark.parametrize('override, name', [

@@ -29,7 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
-from pneumatic_plant import cdr, interfaces
+from pneumatic_common import cdr, contract
 from ros_harness import busy_processes, stop_busy
 
 pytestmark = pytest.mark.ros
@@ -38,8 +38,8 @@ DURATION = 2.0                     # s of simulated time
 CONTROLLER = 'smc_node'            # chatters at the sample rate: a changed bit shows at once
 PAUSE = 0.3                        # s of wall time the plant is stopped each time
 PAUSE_AT_S = (0.4, 0.9, 1.4)       # simulated times at which it is stopped
-COMPARED = ('/' + interfaces.STATE_TOPIC, *('/' + t for t in interfaces.PRESSURE_TOPICS),
-            '/' + interfaces.COMMAND_TOPIC)
+COMPARED = ('/' + contract.STATE_TOPIC, *('/' + t for t in contract.PRESSURE_TOPICS),
+            '/' + contract.COMMAND_TOPIC)
 
 
 def start_trial(launch, bag):
@@ -88,8 +88,8 @@ def run_trial(launch, bag, ros=None, timeout=120.0):
     if ros is not None:
         now = {'ns': -1}
         ros.node.create_subscription(
-            Clock, interfaces.CLOCK_TOPIC,
-            lambda msg: now.__setitem__('ns', interfaces.stamp_to_ns(msg.clock)),
+            Clock, contract.CLOCK_TOPIC,
+            lambda msg: now.__setitem__('ns', contract.stamp_to_ns(msg.clock)),
             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         for at_s in PAUSE_AT_S:
             assert ros.spin_until(lambda: now['ns'] >= at_s * 1e9 or plant.poll() is not None,
@@ -142,12 +142,12 @@ def test_in_lockstep_the_end_timeout_stops_the_evaluator_with_an_error_not_a_sho
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args',
                        '-p', f'output:={tmp_path / "bag"}', '-p', 'duration:=0.01',
                        '-p', 'end_timeout:=1.0', '-p', 'use_sim_time:=true')
-    qos = interfaces.sample_publisher_qos()
+    qos = contract.sample_publisher_qos()
     node = ros.node
-    clock = node.create_publisher(Clock, interfaces.CLOCK_TOPIC, interfaces.clock_publisher_qos())
-    state = node.create_publisher(JointState, interfaces.STATE_TOPIC, qos)
-    pressures = [node.create_publisher(FluidPressure, t, qos) for t in interfaces.PRESSURE_TOPICS]
-    command = node.create_publisher(JointState, interfaces.COMMAND_TOPIC, qos)
+    clock = node.create_publisher(Clock, contract.CLOCK_TOPIC, contract.clock_publisher_qos())
+    state = node.create_publisher(JointState, contract.STATE_TOPIC, qos)
+    pressures = [node.create_publisher(FluidPressure, t, qos) for t in contract.PRESSURE_TOPICS]
+    command = node.create_publisher(JointState, contract.COMMAND_TOPIC, qos)
     publishers = (clock, state, *pressures, command)
     assert ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers),
                           timeout=60), evaluator.output()
@@ -156,21 +156,21 @@ def test_in_lockstep_the_end_timeout_stops_the_evaluator_with_an_error_not_a_sho
     for k in range(21):
         stamp = k * 1_000_000
         msg = Clock()
-        interfaces.set_stamp(msg.clock, stamp)
+        contract.set_stamp(msg.clock, stamp)
         clock.publish(msg)
         for pub in pressures:
             msg = FluidPressure(fluid_pressure=3.5e5)
-            interfaces.set_stamp(msg.header.stamp, stamp)
+            contract.set_stamp(msg.header.stamp, stamp)
             pub.publish(msg)
         if k <= 5:
-            msg = JointState(name=[interfaces.VALVE_NAME], effort=[1.0])
-            interfaces.set_stamp(msg.header.stamp, stamp)
+            msg = JointState(name=[contract.VALVE_NAME], effort=[1.0])
+            contract.set_stamp(msg.header.stamp, stamp)
             command.publish(msg)
     for pub in (clock, *pressures, command):
         assert pub.wait_for_all_acked(RclDuration(seconds=30))
     for k in range(21):
-        msg = JointState(name=[interfaces.JOINT_NAME], position=[0.25], velocity=[0.0])
-        interfaces.set_stamp(msg.header.stamp, k * 1_000_000)
+        msg = JointState(name=[contract.JOINT_NAME], position=[0.25], velocity=[0.0])
+        contract.set_stamp(msg.header.stamp, k * 1_000_000)
         state.publish(msg)
     assert evaluator.wait(60) == 1, evaluator.output()
     assert 'the trial is incomplete' in evaluator.output()

@@ -9,9 +9,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
-from pneumatic_plant import interfaces
+from pneumatic_common import contract
+from pneumatic_common.params import load_parameters
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import load_parameters
 from pneumatic_plant.simulator import Simulator
 
 pytestmark = pytest.mark.ros
@@ -50,32 +50,32 @@ class SampleCollector:
         self._answer_latest = answer_latest
         node = ros.node
         self.command_pub = node.create_publisher(
-            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
-        node.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
-                                 interfaces.recorder_subscriber_qos())
+            JointState, contract.COMMAND_TOPIC, contract.sample_publisher_qos())
+        node.create_subscription(JointState, contract.STATE_TOPIC, self._on_state,
+                                 contract.recorder_subscriber_qos())
         # Answering the newest sample, the pressures are not recorded (a third of the load).
-        for i, topic in enumerate(() if answer_latest else interfaces.PRESSURE_TOPICS):
+        for i, topic in enumerate(() if answer_latest else contract.PRESSURE_TOPICS):
             node.create_subscription(
                 FluidPressure, topic,
                 lambda msg, i=i: self.pressures[i].__setitem__(
-                    interfaces.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
-                interfaces.recorder_subscriber_qos())
-        node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC,
+                    contract.stamp_to_ns(msg.header.stamp), msg.fluid_pressure),
+                contract.recorder_subscriber_qos())
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                  self.diagnostics.append, 10)
         if answer_latest:
             node.create_subscription(
-                JointState, interfaces.STATE_TOPIC, self._on_latest,
+                JointState, contract.STATE_TOPIC, self._on_latest,
                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         self._answered = set()
 
     def _on_state(self, msg):
-        stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        stamp = contract.stamp_to_ns(msg.header.stamp)
         self.states[stamp] = (msg.position[0], msg.velocity[0], msg.effort[0])
         if not self._answer_latest:
             self._maybe_answer(stamp)
 
     def _on_latest(self, msg):
-        self.latest_stamp = interfaces.stamp_to_ns(msg.header.stamp)
+        self.latest_stamp = contract.stamp_to_ns(msg.header.stamp)
         self.latest_state = (msg.position[0], msg.velocity[0])
         self._maybe_answer(self.latest_stamp)
 
@@ -91,8 +91,8 @@ class SampleCollector:
                 self.sent += 1
 
     def send(self, stamp, voltage):
-        cmd = JointState(name=[interfaces.VALVE_NAME], effort=[voltage])
-        interfaces.set_stamp(cmd.header.stamp, stamp)
+        cmd = JointState(name=[contract.VALVE_NAME], effort=[voltage])
+        contract.set_stamp(cmd.header.stamp, stamp)
         self.command_pub.publish(cmd)
 
     def plant_values(self):
@@ -166,7 +166,7 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
     # The valve was driven: the piston moved; a reset puts it back exactly at rest.
     params = AxisParameters.from_parameters(load_parameters('plant_node'))
     assert max(s[0] for s in collector.states.values()) > params.initial_position + 1e-3
-    client = ros.node.create_client(Trigger, interfaces.RESET_SERVICE)
+    client = ros.node.create_client(Trigger, contract.RESET_SERVICE)
     assert client.wait_for_service(timeout_sec=10)
     future = client.call_async(Trigger.Request())
     assert ros.spin_until(future.done, timeout=10) and future.result().success
@@ -209,7 +209,7 @@ def test_command_subscription_is_reliable_in_lockstep_only(ros, launch, mode, re
                    '-p', 'lockstep_subscribers:=1')
 
     def plant_subscription():
-        topic = '/' + interfaces.COMMAND_TOPIC
+        topic = '/' + contract.COMMAND_TOPIC
         infos = [i for i in ros.node.get_subscriptions_info_by_topic(topic)
                  if i.node_name == 'plant_node']
         return infos[0] if infos else None

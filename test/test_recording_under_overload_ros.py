@@ -16,7 +16,7 @@ import pytest
 from ros_harness import busy_processes, stop_busy
 from test_evaluator_ros import assert_nothing_lost_between_reports, plant_reports
 
-from pneumatic_plant.realtime import realtime_arguments
+from pneumatic_common.realtime import realtime_arguments
 
 pytestmark = pytest.mark.ros
 

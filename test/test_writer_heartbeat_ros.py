@@ -17,14 +17,14 @@ import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from pneumatic_plant import dds_profile
+from pneumatic_common import dds_profile
 from ros_harness import ros_environment
 
 PERIOD_S = 0.1
 FAST_DDS_DEFAULT_PERIOD_S = 3.0
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
-# A process that starts as every node does (node_support._init) and times, for each of 5
+# A process that starts as every node does (node_runtime._init) and times, for each of 5
 # messages, how long its reliable writer waits for the test's reader to acknowledge it.
 PROBE = r'''
 import json, time
@@ -32,8 +32,8 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from pneumatic_plant import node_support
-assert node_support._init('heartbeat_probe', []) is None
+from pneumatic_common import node_runtime
+assert node_runtime._init('heartbeat_probe', []) is None
 node = rclpy.create_node('heartbeat_probe')
 publisher = node.create_publisher(String, 'heartbeat_probe',
                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'pneumatic_controllers'
@@ -24,6 +22,14 @@ setup(
             'pid_node = pneumatic_controllers.pid_node:main',
             'fl_node = pneumatic_controllers.fl_node:main',
             'smc_node = pneumatic_controllers.smc_node:main',
+            'controller_node = pneumatic_controllers.controller_node:main',
+        ],
+        # The control laws by name (pneumatic_controllers.laws); another distribution
+        # adds its own law with one line in this group.
+        'pneumatic_controllers.laws': [
+            'pid = pneumatic_controllers.pid:from_parameters',
+            'fl = pneumatic_controllers.feedback_linearization:from_parameters',
+            'smc = pneumatic_controllers.sliding_mode:from_parameters',
         ],
     },
 )

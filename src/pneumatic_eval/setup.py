@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'pneumatic_eval'
@@ -23,7 +21,7 @@ setup(
             'evaluator_node = pneumatic_eval.evaluator_node:main',
             'analyze = pneumatic_eval.analyze:main',
             'compare = pneumatic_eval.compare:main',
-            'bench = pneumatic_eval.bench:main',
+            'bench = pneumatic_eval.bench.cli:main',
             'repair_bag = pneumatic_eval.bag_repair:main',
         ],
     },

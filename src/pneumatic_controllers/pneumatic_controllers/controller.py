@@ -12,11 +12,19 @@ Every controller has ``update(sample, reference, dt) -> (voltage, terms)``:
 A non-finite input or result never reaches the valve: ``update`` then returns 0 V, the
 ``invalid`` flag, and leaves the controller's memory (for example the PID integral) as it
 was. ``reset()`` forgets all memory.
+
+**Preview.** A law that needs the reference ahead (a predictive law) declares it with
+``PREVIEW = (points, spacing_s)`` (or overrides :meth:`Controller.preview`). The node then
+calls ``update(sample, reference, dt, preview)`` with ``preview`` = the ``points`` tuples
+(y_d, dy_d, ddy_d, dddy_d) at stamp + k * spacing_s, k = 0 .. points - 1 (``preview[0]`` is
+``reference``), and the law implements ``_update(sample, reference, dt, preview)``. A sample
+is answered only once the reference covers its whole horizon. A law without a preview
+(``PREVIEW = None``: the paper's three) is called exactly as before, without it.
 """
 import math
 from dataclasses import fields
 
-from pneumatic_plant.params import ConfigError, require
+from pneumatic_common.params import ConfigError, require
 
 
 class Controller:
@@ -24,6 +32,8 @@ class Controller:
     memory in ``self._memory`` (an immutable value, restored after an invalid update)."""
 
     TERM_NAMES = ()
+    #: None, or (points >= 1, spacing_s > 0): the reference over that horizon (see above).
+    PREVIEW = None
 
     def __init__(self):
         self._memory = None
@@ -43,15 +53,27 @@ class Controller:
         """Names of the terms :meth:`update` returns, in a fixed order."""
         return tuple(self.TERM_NAMES) + ('saturated', 'invalid')
 
-    def update(self, sample, reference, dt):
+    def preview(self):
+        """(points, spacing_s) of the reference this law needs ahead, or None."""
+        return self.PREVIEW
+
+    def update(self, sample, reference, dt, preview=None):
         """Valve voltage (V) and internal terms for one sample; see the module docstring."""
         inputs = (*sample, *reference, dt)
         # One sum stands for nine isfinite() calls: it is NaN or inf when any value is
         # (or when finite values beyond ~1e307 overflow, which no axis reaches).
         if len(inputs) != 9 or not math.isfinite(sum(inputs)) or dt < 0.0:
             return 0.0, self._invalid_terms()
+        if preview is not None:
+            preview = tuple(tuple(point) for point in preview)
+            if any(len(point) != 4 for point in preview) or \
+                    not math.isfinite(sum(sum(point) for point in preview)):
+                return 0.0, self._invalid_terms()
         saved = self._memory
-        voltage, terms = self._update(tuple(sample), tuple(reference), float(dt))
+        if preview is None:
+            voltage, terms = self._update(tuple(sample), tuple(reference), float(dt))
+        else:
+            voltage, terms = self._update(tuple(sample), tuple(reference), float(dt), preview)
         if not math.isfinite(voltage + sum(terms.values())):
             self._memory = saved
             return 0.0, self._invalid_terms()
@@ -65,6 +87,26 @@ class Controller:
 
     def _update(self, sample, reference, dt):
         raise NotImplementedError
+
+
+def preview_grid(law):
+    """``law``'s preview as (points, spacing_ns), spacing rounded to whole ns, or None;
+    ConfigError naming the law when points is not an integer >= 1 or spacing not > 0 s."""
+    preview = law.preview()
+    if preview is None:
+        return None
+    name = type(law).__name__
+    try:
+        points, spacing = preview
+    except (TypeError, ValueError):
+        raise ConfigError(f'law {name}: preview {preview!r} is not (points, spacing_s)') from None
+    if isinstance(points, bool) or not isinstance(points, int) or points < 1:
+        raise ConfigError(f'law {name}: preview points = {points!r}: must be an integer >= 1')
+    spacing_ns = round(spacing * 1e9) if isinstance(spacing, (int, float)) and \
+        math.isfinite(spacing) else 0
+    if spacing_ns < 1:
+        raise ConfigError(f'law {name}: preview spacing = {spacing!r} s: must be > 0 s')
+    return points, spacing_ns
 
 
 def clamp(value, low, high):

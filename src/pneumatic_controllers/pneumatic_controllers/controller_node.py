@@ -1,10 +1,23 @@
-"""The ROS shell the three controller nodes share: samples in, one command per sample out.
+"""controller_node, the ROS shell of every control law: samples in, one command per sample out.
+
+The law is the read-only parameter ``law``, a name of the registry
+(:mod:`pneumatic_controllers.laws`: the entry-point group ``pneumatic_controllers.laws``);
+an unknown name stops the node (exit 2) with a message naming the installed laws. Its
+parameters: ``/**``, then the law's section ``<law>_node`` of config/nodes.yaml (of the
+``--params-file`` files when config/ has none: :func:`~.controller_settings.law_defaults`),
+then the section ``controller_node`` (which sets the default ``law``), and config/axis.yaml. ``pid_node``, ``fl_node`` and ``smc_node`` are this node with the
+law fixed (no ``law`` parameter; section and node name ``<law>_node``).
 
 Subscribes ``state``, ``chamber_1/pressure``, ``chamber_2/pressure`` and ``reference``
 (docs/interfaces.md). When the three parts of one sample (same stamp) are in and the
 reference covers that stamp (:class:`pneumatic_controllers.sample_sync.SampleSync`), the
 control law runs once for that sample and ``valve/command`` is published with the sample's
 stamp. Not on a timer: the plant's samples set the pace, in realtime and in lockstep.
+
+* A law with a preview (``PREVIEW = (points, spacing_s)``,
+  :mod:`pneumatic_controllers.controller`) also gets the reference at stamp + k spacing,
+  k = 0 .. points - 1; its sample waits until the reference covers that whole horizon, as
+  any sample waits for a reference covering its stamp.
 
 * A re-sent sample (same stamp; lockstep) gets the cached command again, the law's memory
   untouched, so two lockstep runs give the same command sequence.
@@ -20,12 +33,12 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
   A gap of more than stale_timeout between consecutive sample *stamps* (sample time)
   resets the law's memory (the loop was open), in both modes.
 * A reference message goes into the buffer after the next answer, off the sample's path
-  (decoding and inserting its 101 points takes ~0.2 ms), unless a waiting sample needs it
+  (its decoding and insertion cost the node most), unless a waiting sample needs it
   or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS`` of the last answered sample.
 * NaN/inf in a sample gives 0 V (counted); a sample message that does not decode has no
   stamp to answer and is dropped (counted); a malformed or non-finite reference message is
   rejected (counted).
-* The subscriptions are raw and decoded by :mod:`pneumatic_plant.cdr` (a fraction of
+* The subscriptions are raw and decoded by :mod:`pneumatic_common.cdr` (a fraction of
   rclpy's cost for message objects).
 * ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
   stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
@@ -38,23 +51,28 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
   integral) across a change.
 """
 import math
+import sys
 import time
-from dataclasses import dataclass
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import cdr, diagnostics, interfaces
-from pneumatic_plant.node_support import LogThrottle, ParameterBinding
-from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
-from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
-                                      realtime_settings)
+from pneumatic_common import cdr, cdr_encode, contract, diagnostics
+from pneumatic_common.node_logging import LogThrottle
+from pneumatic_common.node_parameters import ParameterBinding
+from pneumatic_common.node_runtime import run
+from pneumatic_common.params import load_parameters
+from pneumatic_common.realtime import apply_realtime_settings, realtime_settings
+from pneumatic_common.reference_buffer import ReferenceBuffer
+from pneumatic_common.velocity import VelocityEstimator
 
+from . import laws
+from .controller_settings import (LAW_DESCRIPTION, ControllerSettings, check_law,
+                                  law_defaults, node_schema)
 from .sample_sync import SampleSync
-from .trajectory import ReferenceBuffer
-from .velocity import VelocityEstimator, check_velocity_settings
 
 DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
 #: ns: a reference goes into the buffer at once when the buffer ends closer than this to
@@ -66,57 +84,29 @@ REFERENCE_DEFER_MARGIN_NS = 10_000_000
 REFERENCE_KEEP_NS = 1_000_000_000
 
 
-@dataclass(frozen=True)
-class ControllerSettings:
-    """A controller node's parameters: its law plus the ``controller.*`` settings."""
-
-    law: object
-    velocity_source: str
-    velocity_filter_cutoff: float
-    stale_timeout: float
-    sync_timeout: float
-    diagnostics_decimation: int
-
-    @classmethod
-    def from_parameters(cls, values, build_law):
-        source = require(values, 'controller.velocity_source', str)
-        cutoff = values.get('controller.velocity_filter_cutoff')
-        check_velocity_settings(source, cutoff)
-        settings = cls(build_law(values), source, float(cutoff),
-                       require(values, 'controller.stale_timeout'),
-                       require(values, 'controller.sync_timeout'),
-                       require(values, 'controller.diagnostics_decimation', int))
-        check_durations(settings, ('stale_timeout', 'sync_timeout'), prefix='controller.')
-        if settings.diagnostics_decimation < 1:
-            raise ConfigError('parameter "controller.diagnostics_decimation" = '
-                              f'{settings.diagnostics_decimation!r}: must be >= 1')
-        return settings
-
-
 def _joint_value(msg, field, name):
-    """``field`` of joint ``name`` in ``msg`` (a :class:`pneumatic_plant.cdr.JointState`),
-    by the contract's one rule (:meth:`~pneumatic_plant.cdr.JointState.index`), or None."""
+    """``field`` of joint ``name`` in ``msg`` (a :class:`pneumatic_common.cdr.JointState`),
+    by the contract's one rule (:meth:`~pneumatic_common.cdr.JointState.index`), or None."""
     index = msg.index(field, name)
     return None if index is None else float(getattr(msg, field)[index])
 
 
 class ControllerNode(Node):
-    """Base of pid_node, fl_node and smc_node; subclasses set ``node_name`` and
-    ``build_law`` (values -> controller, e.g. :func:`pneumatic_controllers.pid.from_parameters`)."""
+    """controller_node: the law named by the parameter ``law``. A subclass with
+    ``law_name`` set (pid_node, fl_node, smc_node) runs that law, named ``node_name``."""
 
-    node_name = None
-
-    @staticmethod
-    def build_law(values):
-        raise NotImplementedError
+    node_name = 'controller_node'
+    law_name = None
 
     def __init__(self):
         super().__init__(self.node_name)
         self.exit_code = 0
+        law = self.law_name or self._declare_law()
+        build_law = laws.load(law, parameter=None if self.law_name else 'law')
         self._binding = ParameterBinding(
-            self, lambda values: ControllerSettings.from_parameters(values, self.build_law),
-            on_change=self._on_settings, extra=load_parameters(self.node_name),
-            read_only=REALTIME_PARAMETERS)
+            self, lambda values: ControllerSettings.from_parameters(values, build_law),
+            on_change=self._on_settings, extra=law_defaults(law, sys.argv),
+            read_only=('law',), schema=node_schema(build_law))
         self.settings = settings = self._binding.value
         values = self._binding.values
         apply_realtime_settings(self, *realtime_settings(values))
@@ -125,6 +115,7 @@ class ControllerNode(Node):
         self.estimator = VelocityEstimator(settings.velocity_filter_cutoff)
         self.sync = SampleSync(settings.sync_timeout, restart_gap=settings.stale_timeout)
         self.reference = ReferenceBuffer()
+        self._set_preview(settings.preview)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
 
         # Messages that could repeat at the sample rate: at most one per 5 s each.
@@ -142,37 +133,54 @@ class ControllerNode(Node):
         self._waiting_logged = None
         self._pending_references = []    # bytes not yet in self.reference (_on_reference)
 
-        control_qos = interfaces.control_subscriber_qos(reliable=False)
         self.command_pub = self.create_publisher(
-            JointState, interfaces.COMMAND_TOPIC, interfaces.sample_publisher_qos())
+            JointState, contract.COMMAND_TOPIC, contract.sample_publisher_qos())
         self.terms_pub = self.create_publisher(JointState, '~/terms', 10)
         self.diag_pub = self.create_publisher(
-            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
-        # Raw subscriptions, decoded by pneumatic_plant.cdr: rclpy's message objects cost
-        # ~30 us more per sample message and 1.8 ms per 100-point reference
-        # (docs/performance.md).
-        self.create_subscription(JointState, interfaces.STATE_TOPIC, self._on_state,
-                                 control_qos, raw=True)
-        for index, topic in enumerate(interfaces.PRESSURE_TOPICS):
+            diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
+        # Raw subscriptions, decoded by pneumatic_common.cdr, which costs a fraction of
+        # rclpy's message objects (docs/performance.md).
+        state, *pressures = (contract.BY_ROLE[role] for role in contract.SAMPLE_ROLES)
+        self.create_subscription(JointState, state.topic, self._on_state,
+                                 state.subscriber_qos(), raw=True)
+        for stream in pressures:
             self.create_subscription(
-                FluidPressure, topic,
-                lambda data, part=f'p{index + 1}': self._on_pressure(data, part),
-                control_qos, raw=True)
-        self.create_subscription(JointTrajectory, interfaces.REFERENCE_TOPIC, self._on_reference,
-                                 interfaces.reference_subscriber_qos(), raw=True)
-        # Published as pre-encoded bytes (~25 us less per publish than message objects).
-        self._command_bytes = cdr.JointStateTemplate([interfaces.VALVE_NAME], (0, 0, 1))
-        self._terms_bytes = cdr.JointStateTemplate(self.term_names, (len(self.term_names), 0, 0))
+                FluidPressure, stream.topic,
+                lambda data, part=stream.role: self._on_pressure(data, part),
+                stream.subscriber_qos(), raw=True)
+        reference = contract.BY_ROLE['reference']
+        self.create_subscription(JointTrajectory, reference.topic, self._on_reference,
+                                 reference.subscriber_qos(), raw=True)
+        # Published as pre-encoded bytes, cheaper than message objects (docs/performance.md).
+        self._command_bytes = cdr_encode.JointStateTemplate([contract.VALVE_NAME], (0, 0, 1))
+        self._terms_bytes = cdr_encode.JointStateTemplate(self.term_names,
+                                                          (len(self.term_names), 0, 0))
         self._stale_timer = self.create_timer(settings.stale_timeout / 4.0, self._on_watchdog,
                                               clock=self._wall)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=self._wall)
         self.get_logger().info(
-            f'{type(self.law).__name__} ready: waiting for samples on {interfaces.STATE_TOPIC} '
-            f'and the reference on {interfaces.REFERENCE_TOPIC}')
+            f'{type(self.law).__name__} ready: waiting for samples on {contract.STATE_TOPIC} '
+            f'and the reference on {contract.REFERENCE_TOPIC}')
 
     # -- parameters ------------------------------------------------------------------
+    def _declare_law(self):
+        """The ``law`` parameter (read-only; default: section controller_node)."""
+        self.declare_parameter('law', load_parameters(self.node_name).get('law', ''),
+                               ParameterDescriptor(dynamic_typing=True, read_only=True,
+                                                   description=LAW_DESCRIPTION))
+        return check_law(self.get_parameter('law').value)
+
+    def _set_preview(self, preview):
+        """Sample coverage for the law's preview: the reference must reach the horizon."""
+        self._preview = preview
+        self._horizon_ns = 0 if preview is None else (preview[0] - 1) * preview[1]
+        covers, horizon = self.reference.covers, self._horizon_ns
+        self._covers = covers if not horizon else (
+            lambda ns: covers(ns) and covers(ns + horizon))
+
     def _on_settings(self, settings):
         settings.law.carry_memory_from(self.law)
+        self._set_preview(settings.preview)
         self.settings, self.law = settings, settings.law
         self.estimator.set_cutoff(settings.velocity_filter_cutoff)
         self.sync.sync_timeout = settings.sync_timeout
@@ -192,11 +200,11 @@ class ControllerNode(Node):
             self.counters['malformed_messages'] += 1   # no stamp to answer: dropped
             return
         stamp = msg.stamp_ns
-        y = _joint_value(msg, 'position', interfaces.JOINT_NAME)
+        y = _joint_value(msg, 'position', contract.JOINT_NAME)
         if y is None:
             self.counters['malformed_messages'] += 1
             y = math.nan                 # answered with 0 V: the plant still gets an answer
-        dy = _joint_value(msg, 'velocity', interfaces.JOINT_NAME)
+        dy = _joint_value(msg, 'velocity', contract.JOINT_NAME)
         now = self._now()
         self._last_sample_wall = now
         self._stale_reported = False
@@ -233,18 +241,14 @@ class ControllerNode(Node):
             self._process(now)
 
     def _on_reference(self, data):
-        """Keep the bytes for :meth:`_process` to insert after the next answer.
-
-        A reference that arrived just before a sample's parts used to delay that sample by
-        its ~0.2 ms: the worst 1 % of loop latencies clustered at one phase of the 50 ms
-        reference period (docs/performance.md). At once only when it is needed now.
-        """
+        """Keep the bytes for :meth:`_process` to insert after the next answer, off the
+        samples' path (docs/performance.md); at once only when it is needed now."""
         self.counters['references_received'] += 1
         self._pending_references.append(data)
         span = self.reference.span()
         # A complete sample still waiting waits for the reference.
         if span is None or self.sync.has_complete() or self._last_stamp is None or \
-                span[1] - self._last_stamp < REFERENCE_DEFER_MARGIN_NS:
+                span[1] - self._last_stamp < REFERENCE_DEFER_MARGIN_NS + self._horizon_ns:
             self._process(self._now())
 
     def _insert_references(self):
@@ -258,10 +262,10 @@ class ControllerNode(Node):
     def _insert_reference(self, data):
         try:
             msg = cdr.decode_joint_trajectory(data)
-            if interfaces.JOINT_NAME not in msg.joint_names:
-                raise ValueError(f'no joint "{interfaces.JOINT_NAME}" in {msg.joint_names}')
+            if contract.JOINT_NAME not in msg.joint_names:
+                raise ValueError(f'no joint "{contract.JOINT_NAME}" in {msg.joint_names}')
             # A field a point leaves out is NaN here: insert() rejects the message.
-            self.reference.insert(*msg.joint(interfaces.JOINT_NAME))
+            self.reference.insert(*msg.joint(contract.JOINT_NAME))
         except ValueError as exc:             # cdr.CdrError is a ValueError
             self.counters['references_rejected'] += 1
             if self._log_rejected.ready():
@@ -275,15 +279,15 @@ class ControllerNode(Node):
         ready); expiry of incomplete samples runs here and in the watchdog."""
         sync = self.sync
         sync.expire(now)
-        for stamp, parts in sync.take_ready(self.reference.covers):
+        for stamp, parts in sync.take_ready(self._covers):
             self._answer(stamp, parts)
         if self._pending_references:      # after the answers: off the samples' path
             self._insert_references()
-            for stamp, parts in sync.take_ready(self.reference.covers):
+            for stamp, parts in sync.take_ready(self._covers):
                 self._answer(stamp, parts)
         newest = sync.newest_waiting()
         if newest is not None and self._waiting_logged != newest and \
-                not self.reference.covers(newest):
+                not self._covers(newest):
             self._waiting_logged = newest
             self.counters['waits_for_reference'] += 1
             if self._log_waiting.ready():
@@ -308,8 +312,13 @@ class ControllerNode(Node):
             dy = dy_measured
         else:
             self.counters['velocity_estimated'] += 1
-        voltage, terms = self.law.update((y, dy, parts['p1'], parts['p2']),
-                                         self.reference.sample(stamp), dt)
+        sample = (y, dy, parts['pressure_1'], parts['pressure_2'])
+        if self._preview is None:
+            voltage, terms = self.law.update(sample, self.reference.sample(stamp), dt)
+        else:
+            points, spacing = self._preview
+            preview = tuple(self.reference.sample(stamp + k * spacing) for k in range(points))
+            voltage, terms = self.law.update(sample, preview[0], dt, preview)
         self.sync.answered(stamp, voltage)
         self._publish_command(stamp, voltage)
         self.counters['samples_answered'] += 1
@@ -357,7 +366,7 @@ class ControllerNode(Node):
         driver publish none). A graph query (~tens of us): asked only when the stale
         timeout would act."""
         return bool(self.get_parameter('use_sim_time').value) or \
-            self.count_publishers(interfaces.CLOCK_TOPIC) > 0
+            self.count_publishers(contract.CLOCK_TOPIC) > 0
 
     def _publish_diagnostics(self):
         sync = self.sync.counters
@@ -378,3 +387,13 @@ class ControllerNode(Node):
             self.get_clock().now().to_msg(),
             diagnostics.status(f'{self.get_name()}: control', diagnostics.WARN if bad
                                else diagnostics.OK, message, values)))
+
+
+def main(args=None):
+    """controller_node's entry point (``ros2 run pneumatic_controllers controller_node
+    --ros-args -p law:=NAME``)."""
+    return run(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -45,9 +45,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError, require
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, require
 
 from .controller import Controller, check_finite, check_output_limits, clamp
 
@@ -64,6 +65,26 @@ def gains_from_poles(poles):
         raise ConfigError(f'parameter "poles" = {poles!r}: every pole must be real and < 0')
     _, k_a, k_v, k_y = np.poly(poles)
     return float(k_a), float(k_v), float(k_y)
+
+
+#: fl_node's parameters (config/nodes.yaml ``fl_node``) but ``poles`` (a list of three
+#: doubles, which a schema row does not describe), described once: the law's schema
+#: (``from_parameters.SCHEMA``). The rules between them (all three k_* or none, Hurwitz,
+#: the output limits) are :class:`FeedbackLinearizationGains`'.
+SCHEMA = Schema(
+    Param('k_a', 'double', 'k_a of eq. (16); k_a, k_v, k_y all non-zero override the '
+          'poles', '1/s', gt_eq=0.0, finite=True),
+    Param('k_v', 'double', 'k_v of eq. (16); 0 = from the poles', '1/s^2', gt_eq=0.0,
+          finite=True),
+    Param('k_y', 'double', 'k_y of eq. (16), below k_a k_v; 0 = from the poles', '1/s^3',
+          gt_eq=0.0, finite=True),
+    Param('beta_min_fraction', 'double', 'beta is kept at least this fraction of beta at '
+          'mid-stroke, mid-pressure', gt=0.0, lt=1.0),
+    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
+          '-valve.voltage_max', 'V', finite=True),
+    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
+          finite=True),
+)
 
 
 @dataclass(frozen=True)
@@ -176,3 +197,6 @@ def from_parameters(values):
     params = AxisParameters.from_parameters(values)
     return FeedbackLinearization(
         params, FeedbackLinearizationGains.from_parameters(values, params.voltage_max))
+
+
+from_parameters.SCHEMA = SCHEMA

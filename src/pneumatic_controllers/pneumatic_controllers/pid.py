@@ -36,9 +36,10 @@ import enum
 import math
 from dataclasses import dataclass, replace
 
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError
 
 from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
 
@@ -59,6 +60,39 @@ class AntiwindupStrategy(enum.Enum):
 
 
 GAINS_UNITS = ('conductance', 'volt')
+_GAIN = 'with gains_unit volt; with conductance: u in m^3/(s Pa) for the same error'
+
+#: pid_node's parameters (config/nodes.yaml ``pid_node``), described once: the law's
+#: schema (``from_parameters.SCHEMA``, :func:`pneumatic_controllers.laws.schema`). The
+#: rules between them (the clamps' order, the valve range) are :meth:`PidGains.validate`'s,
+#: which checks the gains after their conversion to volts.
+SCHEMA = Schema(
+    Param('gains_unit', 'string', 'unit of p, i, d: volt (V per m of error) or conductance '
+          '(the paper\'s u, converted through valve.conductance_max)', one_of=GAINS_UNITS),
+    Param('p', 'double', f'Kp, proportional gain: V/m {_GAIN}', gt_eq=0.0, finite=True),
+    Param('i', 'double', f'Ki, integral gain: V/(m s) {_GAIN}', gt_eq=0.0, finite=True),
+    Param('d', 'double', f'Kd, derivative gain: V s/m {_GAIN}', gt_eq=0.0, finite=True),
+    Param('i_clamp_min', 'double', 'lower bound of the I term; both 0: no clamp; at most '
+          'i_clamp_max', 'V', finite=True),
+    Param('i_clamp_max', 'double', 'upper bound of the I term; both 0: no clamp', 'V',
+          finite=True),
+    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
+          '-valve.voltage_max', 'V', finite=True),
+    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
+          finite=True),
+    Param('antiwindup_strategy', 'string', 'none: the integral runs freely (the paper); '
+          'conditional_integration: held while saturated; back_calculation: corrected by '
+          'dt / tracking_time_constant (u - u_unsat)',
+          one_of=tuple(s.value for s in AntiwindupStrategy)),
+    Param('tracking_time_constant', 'double', 'T_t of back_calculation; 0 = sqrt(Ti Td), '
+          'or Ti when d = 0', 's', gt_eq=0.0, finite=True),
+    Param('derivative_on_measurement', 'bool', 'true: D acts on -y only (no kick from the '
+          'reference)'),
+    Param('derivative_filter_time_constant', 'double', 'Tf of the first-order filter of the '
+          'D term; 0 = unfiltered', 's', gt_eq=0.0, finite=True),
+    Param('error_deadband', 'double', 'e = 0 when |e| is at most this', 'm', gt_eq=0.0,
+          finite=True),
+)
 
 
 @dataclass(frozen=True)
@@ -179,3 +213,6 @@ def from_parameters(values):
     """A :class:`Pid` from a node's flat parameters (pid_node in config/nodes.yaml plus
     the valve.* of config/axis.yaml)."""
     return Pid(PidGains.from_parameters(values, AxisParameters.from_parameters(values)))
+
+
+from_parameters.SCHEMA = SCHEMA

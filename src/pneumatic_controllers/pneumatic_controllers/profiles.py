@@ -7,18 +7,33 @@ y_d'(0) = 0.94 m/s while the piston starts at rest.
 
 Parameters (reference_node in config/nodes.yaml): ``profile`` = sine | hold | steps;
 ``sine_amplitude``, ``sine_frequency``, ``sine_bias``; ``hold_position``;
-``step_positions``, ``step_dwell``, ``step_blend``.
+``step_positions``, ``step_dwell``, ``step_blend``; each but the list ``step_positions``
+described once in :data:`SCHEMA`, which also checks each value alone.
 """
 import math
 
-from pneumatic_plant.params import ConfigError, require
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
 
 
-def _finite(values, name):
-    value = require(values, name)
-    if not math.isfinite(value):
-        raise ConfigError(f'parameter "{name}" = {value!r}: must be finite')
-    return value
+#: The profile parameters but ``step_positions`` (a list of numbers, which a schema row
+#: does not describe: :meth:`Steps.from_parameters` checks it), in the order checked.
+SCHEMA = Schema(
+    Param('profile', 'string', 'the reference profile', one_of=('hold', 'sine', 'steps')),
+    Param('sine_amplitude', 'double', 'sine: amplitude', 'm', gt_eq=0.0, finite=True),
+    Param('sine_frequency', 'double', 'sine: frequency', 'Hz', gt=0.0, finite=True),
+    Param('sine_bias', 'double', 'sine: centre position', 'm', finite=True),
+    Param('hold_position', 'double', 'hold: the position held', 'm', finite=True),
+    Param('step_dwell', 'double', 'steps: time at each target, the blend included', 's',
+          gt=0.0, finite=True),
+    Param('step_blend', 'double', 'steps: time of the septic blend between targets; at most '
+          'step_dwell', 's', gt=0.0, finite=True),
+)
+
+
+def _checked(values, name):
+    """``values[name]`` checked by its :data:`SCHEMA` row (an integer taken as a float)."""
+    return SCHEMA.validate(values, [name])[name]
 
 
 class Sine:
@@ -29,14 +44,8 @@ class Sine:
 
     @classmethod
     def from_parameters(cls, values):
-        amplitude = _finite(values, 'sine_amplitude')
-        frequency = _finite(values, 'sine_frequency')
-        bias = _finite(values, 'sine_bias')
-        if amplitude < 0.0:
-            raise ConfigError(f'parameter "sine_amplitude" = {amplitude!r}: must be >= 0')
-        if frequency <= 0.0:
-            raise ConfigError(f'parameter "sine_frequency" = {frequency!r}: must be > 0')
-        return cls(amplitude, frequency, bias)
+        return cls(*(_checked(values, name)
+                     for name in ('sine_amplitude', 'sine_frequency', 'sine_bias')))
 
     def evaluate(self, t):
         w = 2.0 * math.pi * self.frequency
@@ -57,7 +66,7 @@ class Hold:
 
     @classmethod
     def from_parameters(cls, values):
-        return cls(_finite(values, 'hold_position'))
+        return cls(_checked(values, 'hold_position'))
 
     def evaluate(self, t):
         return (self.position, 0.0, 0.0, 0.0)
@@ -93,11 +102,9 @@ class Steps:
         if not positions or not all(math.isfinite(p) for p in positions):
             raise ConfigError(
                 f'parameter "step_positions" = {raw!r}: must be a non-empty list of finite numbers')
-        dwell = _finite(values, 'step_dwell')
-        blend = _finite(values, 'step_blend')
-        if dwell <= 0.0:
-            raise ConfigError(f'parameter "step_dwell" = {dwell!r}: must be > 0')
-        if not 0.0 < blend <= dwell:
+        dwell = _checked(values, 'step_dwell')
+        blend = _checked(values, 'step_blend')
+        if not blend <= dwell:
             raise ConfigError(f'parameter "step_blend" = {blend!r}: must be in (0, step_dwell]')
         return cls(positions, dwell, blend)
 

@@ -15,8 +15,8 @@ k * sample_period, covering at least [now, now + horizon]. The profile
 * otherwise (realtime) a timer on the system clock drives it, and the origin is the grid
   instant at which the node started.
 
-Messages are encoded by :func:`pneumatic_plant.cdr.encode_joint_trajectory` and /clock is
-taken raw (a /clock that does not decode is counted, ``malformed_clock``).
+Messages are encoded by :func:`pneumatic_common.cdr_encode.encode_joint_trajectory` and
+/clock is taken raw (a /clock that does not decode is counted, ``malformed_clock``).
 
 A parameter change applies from the next message on (the new profile replaces the old
 from that message's first point).
@@ -30,17 +30,32 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import cdr, diagnostics, interfaces
-from pneumatic_plant.node_support import ParameterBinding, run
-from pneumatic_plant.params import ConfigError, check_durations, load_parameters, require
-from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
-                                      realtime_settings)
+from pneumatic_common import cdr, cdr_encode, contract, diagnostics
+from pneumatic_common.node_parameters import ParameterBinding
+from pneumatic_common.node_runtime import run
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError, load_parameters, require
+from pneumatic_common.realtime import NODE_SCHEMA, apply_realtime_settings, realtime_settings
+from pneumatic_plant.model import AXIS_SCHEMA
 
 from . import profiles
 
 RESEND_PERIOD = 0.1        # s, wall clock
 RESEND_LIMIT = 50          # re-sends while time stands still (5 s), then silence
 DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
+
+
+#: reference_node's own timing parameters (config/nodes.yaml ``reference_node``), then every
+#: node's, the profile's (:data:`pneumatic_controllers.profiles.SCHEMA`) and the axis's
+#: (:data:`pneumatic_plant.model.AXIS_SCHEMA`; the node reads model.stroke).
+SCHEMA = Schema(
+    Param('sample_period', 'double', 'time between trajectory points', 's', gt_eq=1e-6,
+          finite=True),
+    Param('horizon', 'double', 'trajectory time in each message; above publish_period', 's',
+          gt=0.0, finite=True),
+    Param('publish_period', 'double', 'time between messages (simulated time in lockstep)',
+          's', gt=0.0, finite=True),
+) + NODE_SCHEMA + profiles.SCHEMA + AXIS_SCHEMA
 
 
 @dataclass(frozen=True)
@@ -54,12 +69,8 @@ class ReferenceSettings:
 
     @classmethod
     def from_parameters(cls, values):
-        settings = cls(profiles.from_parameters(values), require(values, 'sample_period'),
-                       require(values, 'horizon'), require(values, 'publish_period'))
-        check_durations(settings, ('sample_period', 'horizon', 'publish_period'))
-        if settings.sample_period < 1e-6:
-            raise ConfigError(f'parameter "sample_period" = {settings.sample_period!r}: '
-                              'must be >= 1e-6 s')
+        timing = SCHEMA.validate(values, ('sample_period', 'horizon', 'publish_period'))
+        settings = cls(profiles.from_parameters(values), **timing)
         if not settings.horizon > settings.publish_period:
             raise ConfigError(f'parameter "horizon" = {settings.horizon!r}: must exceed '
                               f'publish_period = {settings.publish_period!r}, or the '
@@ -89,16 +100,16 @@ class ReferenceNode(Node):
         self._binding = ParameterBinding(self, ReferenceSettings.from_parameters,
                                          on_change=self._on_settings,
                                          extra=load_parameters(self.node_name),
-                                         read_only=REALTIME_PARAMETERS)
+                                         schema=SCHEMA)
         self.settings = self._binding.value
         values = self._binding.values
         # The controllers wait for the reference: it must not starve beside them.
         apply_realtime_settings(self, *realtime_settings(values))
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
-        self.publisher = self.create_publisher(JointTrajectory, interfaces.REFERENCE_TOPIC,
-                                               interfaces.reference_publisher_qos())
+        self.publisher = self.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
+                                               contract.reference_publisher_qos())
         self.diag_pub = self.create_publisher(
-            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+            diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         self.origin_ns = None
         self.next_due_ns = None
         self.latest_ns = None            # latest time seen
@@ -110,8 +121,8 @@ class ReferenceNode(Node):
         wall = RclClock(clock_type=ClockType.STEADY_TIME)
         self.malformed_clock = 0
         if self.sim_time:
-            self.create_subscription(Clock, interfaces.CLOCK_TOPIC, self._on_clock,
-                                     interfaces.clock_subscriber_qos(), raw=True)
+            self.create_subscription(Clock, contract.CLOCK_TOPIC, self._on_clock,
+                                     contract.clock_subscriber_qos(), raw=True)
             self.create_timer(RESEND_PERIOD, self._resend_if_stalled, clock=wall)
         else:
             self.create_timer(self.settings.publish_period,
@@ -119,7 +130,7 @@ class ReferenceNode(Node):
             self._tick(self.get_clock().now().nanoseconds)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
         self.get_logger().info(
-            f'{type(self.settings.profile).__name__} reference on {interfaces.REFERENCE_TOPIC}, '
+            f'{type(self.settings.profile).__name__} reference on {contract.REFERENCE_TOPIC}, '
             f'{"simulated time (/clock)" if self.sim_time else "system time"}')
 
     def _on_settings(self, settings):
@@ -156,9 +167,10 @@ class ReferenceNode(Node):
         evaluate, origin = settings.profile.evaluate, self.origin_ns
         points = [evaluate((k * step - origin) / 1e9) for k in range(first, last + 1)]
         y, dy, ddy, dddy = (np.array(column)[:, None] for column in zip(*points))
-        # Encoded by cdr (0.1 ms) rather than built as 100 message objects (~2 ms).
-        msg = cdr.encode_joint_trajectory(
-            first * step, [interfaces.JOINT_NAME],
+        # Encoded by cdr_encode rather than built as message objects: a small fraction of
+        # the cost (docs/performance.md).
+        msg = cdr_encode.encode_joint_trajectory(
+            first * step, [contract.JOINT_NAME],
             np.arange(last + 1 - first, dtype=np.int64) * step, y, dy, ddy, dddy)
         self.publisher.publish(msg)
         self._message, self._resent_at_ns = msg, now_ns

@@ -29,13 +29,16 @@ Rules, in stamp order:
 
 Cost: every call is O(1) per part in the steady state (one sample waiting at a time), and
 stays proportional to the samples concerned when the controller falls behind, so falling
-behind does not make each part dearer (it did with whole-list scans per part).
+behind does not make each part dearer: no call scans every waiting sample.
 """
 import bisect
 from collections import OrderedDict
 from dataclasses import dataclass
 
-PARTS = ('state', 'p1', 'p2')
+from pneumatic_common.contract import SAMPLE_ROLES
+
+#: The parts of a sample, by their contract roles: 'state', 'pressure_1', 'pressure_2'.
+PARTS = SAMPLE_ROLES
 
 
 @dataclass

@@ -5,6 +5,9 @@ names x2 where y is meant; x1 = y, x2 = dy):
 
     S = (ddy - y_d'') + 2 lambda (dy - y_d') + lambda^2 (y - y_d)      (m/s^2)     (17)
 
+written, as the paper writes it, in y - y_d: with the tracking error e = y_d - y used
+everywhere else, S = -(e'' + 2 lambda e' + lambda^2 e).
+
 Control (V):
 
     u   = u_eq + u_s                                                               (18)
@@ -24,14 +27,36 @@ The acceleration ddy is not measured: it comes from the measured pressures throu
 """
 from dataclasses import dataclass
 
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError
 
 from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
 
 #: Field -> ROS parameter name where they differ (``lambda`` is a Python keyword).
 PARAMETER_RENAMES = {'lambda_': 'lambda'}
+
+#: smc_node's parameters (config/nodes.yaml ``smc_node``), described once: the law's
+#: schema (``from_parameters.SCHEMA``); the output limits' rules are
+#: :meth:`SlidingModeGains.validate`'s.
+SCHEMA = Schema(
+    Param('lambda', 'double', 'lambda, slope of the sliding surface S (eq. 17)', '1/s',
+          gt=0.0, finite=True),
+    Param('k_s', 'double', 'k_s, switching gain (eq. 19)', 'V', gt_eq=0.0, finite=True),
+    Param('phi', 'double', 'phi, boundary layer width of S (eq. 20)', 'm/s^2', gt=0.0,
+          finite=True),
+    Param('n0', 'double', 'n0, input gain of the nominal model (eq. 22)', 'm/(s^3 V)', gt=0.0,
+          finite=True),
+    Param('d1', 'double', 'd1, velocity coefficient of the nominal model (eq. 22)', '1/s^2',
+          finite=True),
+    Param('d2', 'double', 'd2, acceleration coefficient of the nominal model (eq. 22)', '1/s',
+          finite=True),
+    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
+          '-valve.voltage_max', 'V', finite=True),
+    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
+          finite=True),
+)
 
 
 @dataclass(frozen=True)
@@ -102,3 +127,6 @@ def from_parameters(values):
     config/nodes.yaml) and its own model for eq. (3) (config/axis.yaml by default)."""
     params = AxisParameters.from_parameters(values)
     return SlidingMode(params, SlidingModeGains.from_parameters(values, params.voltage_max))
+
+
+from_parameters.SCHEMA = SCHEMA

@@ -3,10 +3,11 @@ import math
 
 import pytest
 
+from pneumatic_common.params import ConfigError, load_parameters
+from pneumatic_controllers.feedback_linearization import (FeedbackLinearization,
+                                                          FeedbackLinearizationGains,
+                                                          gains_from_poles)
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, load_parameters
-from pneumatic_controllers.feedback_linearization import (
-    FeedbackLinearization, FeedbackLinearizationGains, gains_from_poles)
 
 # The paper's constants (section II) and ours from config/axis.yaml, written out by hand.
 A, M, B, GAMMA = 4.9087e-4, 5.8, 240.0, 1.4

@@ -4,9 +4,9 @@ from dataclasses import replace
 
 import pytest
 
-from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, load_parameters
+from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers.pid import Pid, PidGains
+from pneumatic_plant.model import AxisParameters
 
 P1 = P2 = 3.5e5
 GAINS = PidGains(p=250.0, i=18.0, d=25.0)

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from pneumatic_plant.params import ConfigError, load_parameters
+from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers import profiles
 
 

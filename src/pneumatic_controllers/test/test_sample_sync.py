@@ -8,25 +8,25 @@ def everything(stamp):
     return True
 
 
-def offer_all(sync, stamp, y, now=0.0, order=('state', 'p1', 'p2')):
-    values = {'state': (y, 0.0), 'p1': 3e5 + y, 'p2': 2e5 + y}
+def offer_all(sync, stamp, y, now=0.0, order=('state', 'pressure_1', 'pressure_2')):
+    values = {'state': (y, 0.0), 'pressure_1': 3e5 + y, 'pressure_2': 2e5 + y}
     return [sync.offer(stamp, part, values[part], now) for part in order]
 
 
 def test_parts_of_interleaved_samples_are_never_mixed():
     sync = SampleSync(sync_timeout=0.002, restart_gap=0.05)
-    sync.offer(1 * MS, 'p2', 2e5 + 1, 0.0)
+    sync.offer(1 * MS, 'pressure_2', 2e5 + 1, 0.0)
     sync.offer(2 * MS, 'state', (2.0, 0.0), 0.0)
     sync.offer(1 * MS, 'state', (1.0, 0.0), 0.0)
     assert sync.take_ready(everything) == []        # neither sample is complete
-    sync.offer(2 * MS, 'p1', 3e5 + 2, 0.0)
-    sync.offer(1 * MS, 'p1', 3e5 + 1, 0.0)
+    sync.offer(2 * MS, 'pressure_1', 3e5 + 2, 0.0)
+    sync.offer(1 * MS, 'pressure_1', 3e5 + 1, 0.0)
     ready = sync.take_ready(everything)
-    assert ready == [(1 * MS, {'state': (1.0, 0.0), 'p1': 3e5 + 1, 'p2': 2e5 + 1})]
+    assert ready == [(1 * MS, {'state': (1.0, 0.0), 'pressure_1': 3e5 + 1, 'pressure_2': 2e5 + 1})]
     sync.answered(1 * MS, 0.5)
-    sync.offer(2 * MS, 'p2', 2e5 + 2, 0.0)
+    sync.offer(2 * MS, 'pressure_2', 2e5 + 2, 0.0)
     assert sync.take_ready(everything) == [
-        (2 * MS, {'state': (2.0, 0.0), 'p1': 3e5 + 2, 'p2': 2e5 + 2})]
+        (2 * MS, {'state': (2.0, 0.0), 'pressure_1': 3e5 + 2, 'pressure_2': 2e5 + 2})]
 
 
 def test_a_sample_waits_for_the_reference():
@@ -46,7 +46,7 @@ def test_a_repeated_sample_returns_the_cached_command_once_per_state_part():
     offer_all(sync, 0, 0.25)
     sync.take_ready(everything)
     sync.answered(0, 1.25)
-    events = offer_all(sync, 0, 0.25, order=('p1', 'state', 'p2'))
+    events = offer_all(sync, 0, 0.25, order=('pressure_1', 'state', 'pressure_2'))
     assert events == [(None, None), ('repeat', 1.25), (None, None)]
     assert sync.take_ready(everything) == []        # not handed out again
     assert sync.counters.repeats == 1
@@ -55,7 +55,7 @@ def test_a_repeated_sample_returns_the_cached_command_once_per_state_part():
 def test_an_incomplete_sample_times_out_only_when_a_newer_one_arrives():
     sync = SampleSync(sync_timeout=0.002, restart_gap=0.05)
     sync.offer(1 * MS, 'state', (1.0, 0.0), now=0.0)
-    sync.offer(1 * MS, 'p1', 3e5, now=0.0)
+    sync.offer(1 * MS, 'pressure_1', 3e5, now=0.0)
     assert sync.expire(now=1.0) == 0                # lockstep: nothing newer, keep waiting
     sync.offer(2 * MS, 'state', (2.0, 0.0), now=1.0)
     assert sync.expire(now=1.001) == 1              # realtime: the plant moved on
@@ -70,7 +70,7 @@ def test_answering_a_newer_sample_supersedes_older_waiting_ones():
     assert [s for s, _ in sync.take_ready(everything)] == [2 * MS]
     sync.answered(2 * MS, 0.0)
     assert sync.waiting() == [] and sync.counters.superseded == 1
-    sync.offer(1 * MS, 'p1', 3e5, 0.0)               # a straggler of the dropped sample
+    sync.offer(1 * MS, 'pressure_1', 3e5, 0.0)               # a straggler of the dropped sample
     assert sync.counters.late == 1 and sync.waiting() == []
 
 
@@ -116,18 +116,18 @@ def test_expiry_goes_oldest_first_and_keeps_complete_samples():
     sync = SampleSync(0.002, 0.05)
     sync.offer(0, 'state', (0.0, 0.0), now=0.0)
     offer_all(sync, MS, 1.0, now=0.0)              # complete, the reference not yet there
-    sync.offer(2 * MS, 'p1', 3e5, now=0.0)
-    sync.offer(3 * MS, 'p1', 3e5, now=0.01)
+    sync.offer(2 * MS, 'pressure_1', 3e5, now=0.0)
+    sync.offer(3 * MS, 'pressure_1', 3e5, now=0.01)
     assert sync.expire(now=0.01) == 1               # sample 0; stops at complete sample 1
     assert sync.waiting() == [MS, 2 * MS, 3 * MS]
 
 
 def test_is_complete_tells_when_the_last_part_came_in():
     sync = SampleSync(0.002, 0.05)
-    sync.offer(MS, 'p2', 2e5, now=0.0)
+    sync.offer(MS, 'pressure_2', 2e5, now=0.0)
     sync.offer(MS, 'state', (0.1, 0.0), now=0.0)
     assert not sync.is_complete(MS)
-    sync.offer(MS, 'p1', 3e5, now=0.0)
+    sync.offer(MS, 'pressure_1', 3e5, now=0.0)
     assert sync.is_complete(MS)
     sync.take_ready(everything)
     assert not sync.is_complete(MS)              # answered: no longer waiting

@@ -4,9 +4,9 @@ from dataclasses import replace
 
 import pytest
 
-from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, load_parameters
+from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers.sliding_mode import SlidingMode, SlidingModeGains
+from pneumatic_plant.model import AxisParameters
 
 A, M, B = 4.9087e-4, 5.8, 240.0
 LAM, K_S, PHI, N0, D1, D2 = 150.0, 25.0, 4.0, 926.8, 405.8, 17.27

@@ -5,40 +5,33 @@
 
 Each BAG is a bag directory (or its .mcap file) recorded by ``evaluator_node`` or by
 ``ros2 bag record`` of the contract topics. The index is computed by the same function the
-evaluator node uses online (:func:`pneumatic_eval.trial.evaluate`), with C_max and
-voltage_max from config/axis.yaml (or ``--params-file``). A bag that cannot be read gets a
-one-line message on stderr; the exit code is then 1 (2 for bad options or parameters).
+evaluator node uses online (:func:`pneumatic_eval.trial.evaluate`), with the valve (C_max,
+voltage_max) and steady_state_after the bag was recorded with, from its own metadata
+(:mod:`pneumatic_eval.bag_metadata`): a ``--params-file`` that disagrees gets a warning
+naming both values, and the bag's are used (``--steady-state-after`` does override the
+bag's). A bag without them (recorded before bags carried them, or by ``ros2 bag record``)
+is evaluated with config/axis.yaml (and ``--params-file``), with a note saying so. The rows
+are :data:`pneumatic_eval.metrics.METRICS`; a figure that cannot be computed is ``n/a [k]``,
+note k under the table giving the reason. A bag that cannot be read gets a one-line
+message on stderr; the exit code is then 1 (2 for bad options or parameters).
 """
 import argparse
 import json
 import sys
 from pathlib import Path
 
-from pneumatic_plant import interfaces
-from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, default_files, load_parameters
+from pneumatic_common import contract
+from pneumatic_common.params import ConfigError, default_files, load_parameters
+from pneumatic_plant.model import AxisParameters, Valve
 
-from . import bag_reader, metrics, trial
+from . import bag_metadata, bag_reader, metrics, trial
 from .bag_reader import BagError, Topics
 from .json_finite import finite
 
 NODE_NAME = 'evaluator_node'
 
-#: (row label, how to show a TrialMetrics / result) of the table.
-ROWS = (
-    ('I(e,u)', lambda m: f'{m.I_eu:.6g}'),
-    ('RMS error [mm]', lambda m: f'{m.rms_error_m * 1e3:.4f}'),
-    ('max |e| [mm]', lambda m: f'{m.max_abs_error_m * 1e3:.4f}'),
-    ('steady max |e| [mm]', lambda m: f'{m.steady_max_abs_error_m * 1e3:.4f}'),
-    ('RMS voltage [V]', lambda m: f'{m.rms_voltage_v:.4f}'),
-    ('max |V| [V]', lambda m: f'{m.max_abs_voltage_v:.4f}'),
-    ('samples', lambda m: str(m.samples)),
-    ('duration [s]', lambda m: f'{m.duration_s:.3f}'),
-    ('unmatched commands', lambda m: str(m.unmatched_command)),
-    ('uncovered reference', lambda m: str(m.uncovered_reference)),
-    ('NaN/inf positions', lambda m: str(m.non_finite_position)),
-    ('NaN/inf voltages', lambda m: str(m.non_finite_voltage)),
-)
+#: What the bag's recorded parameters are checked against: parameter -> AxisParameters field.
+VALVE_FIELDS = {'valve.conductance_max': 'conductance_max', 'valve.voltage_max': 'voltage_max'}
 
 
 def parse_args(argv):
@@ -49,16 +42,16 @@ def parse_args(argv):
     parser.add_argument('--plots', metavar='DIR', help='write the figures (PNG) under DIR')
     parser.add_argument('--json', metavar='FILE', help='write the results as JSON')
     parser.add_argument('--namespace', help="the axis' namespace (default: found in the bag)")
-    parser.add_argument('--state-topic', default=interfaces.STATE_TOPIC)
-    parser.add_argument('--pressure-topics', nargs=2, default=list(interfaces.PRESSURE_TOPICS),
+    parser.add_argument('--state-topic', default=contract.STATE_TOPIC)
+    parser.add_argument('--pressure-topics', nargs=2, default=list(contract.PRESSURE_TOPICS),
                         metavar=('CHAMBER_1', 'CHAMBER_2'))
-    parser.add_argument('--command-topic', default=interfaces.COMMAND_TOPIC)
-    parser.add_argument('--reference-topic', default=interfaces.REFERENCE_TOPIC)
+    parser.add_argument('--command-topic', default=contract.COMMAND_TOPIC)
+    parser.add_argument('--reference-topic', default=contract.REFERENCE_TOPIC)
     parser.add_argument('--params-file', action='append', default=[], metavar='FILE',
                         help='parameter file read after config/ (repeatable)')
     parser.add_argument('--steady-state-after', type=float, metavar='S',
-                        help=f's after which max |e| is steady (default: the evaluator_node '
-                             f'parameter, {metrics.STEADY_STATE_AFTER:g})')
+                        help=f's after which max |e| is steady (default: the bag\'s, else '
+                             f'the evaluator_node parameter, {metrics.STEADY_STATE_AFTER:g})')
     parser.add_argument('--labels', metavar='A,B,...',
                         help='names of the bags in the table and figures (default: their '
                              'directory names)')
@@ -75,15 +68,56 @@ def parse_args(argv):
 
 
 def load_settings(args):
-    """(AxisParameters, steady_state_after) from config/ plus --params-file."""
-    values = load_parameters(NODE_NAME, default_files() + [Path(p) for p in args.params_file])
+    """(AxisParameters, steady_state_after, given) from config/ plus --params-file;
+    ``given``: parameter of bag_metadata.RECORDED -> (value, the option that set it) for
+    those a --params-file or --steady-state-after sets."""
+    files = [Path(p) for p in args.params_file]
+    values = load_parameters(NODE_NAME, default_files() + files)
     params = AxisParameters.from_parameters(values)
     steady = args.steady_state_after
     if steady is None:
         steady = float(values.get('steady_state_after', metrics.STEADY_STATE_AFTER))
     if not steady >= 0.0:
         raise ConfigError(f'steady_state_after = {steady!r}: must be >= 0 s')
-    return params, steady
+    given = {}
+    for path in files:
+        for name, value in load_parameters(NODE_NAME, [path]).items():
+            if name in bag_metadata.RECORDED:
+                given[name] = (float(value), f'--params-file {path}')
+    if args.steady_state_after is not None:
+        given['steady_state_after'] = (steady, '--steady-state-after')
+    return params, steady, given
+
+
+def recording_settings(path, recording, params, steady, given):
+    """(Valve, steady_state_after, {parameter: (value, source)}, messages) to evaluate the
+    bag with: the bag's recorded parameters where it has them (--steady-state-after
+    excepted), else the configuration's. ``messages``: a warning per --params-file value
+    that disagrees with the bag's, and one note naming what the bag lacks.
+
+    :raises bag_metadata.MetadataError: the bag records a value that is not valid.
+    """
+    recorded = bag_metadata.recorded_parameters(path, recording.files)
+    configured = {name: getattr(params, field) for name, field in VALVE_FIELDS.items()}
+    configured['steady_state_after'] = steady
+    chosen, messages, lacking = {}, [], []
+    for name in bag_metadata.RECORDED:
+        value, source = given.get(name, (configured[name], 'config/'))
+        if name in recorded and source != '--steady-state-after':
+            if name in given and value != recorded[name]:
+                messages.append(f'warning: {path}: {name} = {recorded[name]!r} in the bag, '
+                                f'{value!r} in {source}: using the bag\'s, which its '
+                                'figures were recorded with')
+            value, source = recorded[name], 'bag'
+        elif name not in recorded and source != '--steady-state-after':
+            lacking.append(f'{name} = {value!r}')
+        chosen[name] = (value, source)
+    if lacking:
+        messages.append(f'note: {path}: the bag does not record {", ".join(lacking)} '
+                        '(an older evaluator or another recorder): using the configuration\'s')
+    valve = Valve(voltage_max=chosen['valve.voltage_max'][0],
+                  conductance_max=chosen['valve.conductance_max'][0])
+    return valve, chosen['steady_state_after'][0], chosen, messages
 
 
 def bag_name(path, taken):
@@ -95,9 +129,21 @@ def bag_name(path, taken):
 
 
 def print_table(results, out=sys.stdout):
+    """One column per bag, one row per metric (metrics.METRICS); n/a [k] with notes."""
     names = list(results)
-    rows = [(label, [show(results[n]['evaluation'].metrics) for n in names])
-            for label, show in ROWS]
+    notes = {}
+
+    def cell(name, metric):
+        values = results[name]['evaluation'].metrics.as_dict()
+        shown = metric.show(values[metric.name])
+        if shown is not None:
+            return shown
+        if not metric.needs:
+            return str(values[metric.name])
+        reason = metrics.unavailable(values).get(metric.name, 'not computed')
+        return f'n/a [{notes.setdefault((name, reason), len(notes) + 1)}]'
+
+    rows = [(metric.row_label, [cell(n, metric) for n in names]) for metric in metrics.METRICS]
     rows.append(('truncated', ['yes' if results[n]['recording'].truncated else 'no'
                                for n in names]))
     width = max(len(label) for label, _ in rows)
@@ -106,13 +152,19 @@ def print_table(results, out=sys.stdout):
     for label, cells in rows:
         print(label.ljust(width) + '  ' + '  '.join(c.rjust(w) for c, w in zip(cells, columns)),
               file=out)
+    for (name, reason), k in notes.items():
+        print(f'[{k}] {name}: n/a: {reason}', file=out)
 
 
-def result_json(name, recording, evaluation):
+def result_json(name, recording, evaluation, parameters):
+    values = evaluation.metrics.as_dict()
     return {
         'name': name,
         'bag': str(recording.path),
-        'metrics': evaluation.metrics.as_dict(),
+        'metrics': values,
+        'unavailable': metrics.unavailable(values),
+        'parameters': {n: value for n, (value, _) in parameters.items()},
+        'parameters_from': {n: source for n, (_, source) in parameters.items()},
         'truncated': recording.truncated,
         'problem': recording.problem,
         'warnings': recording.warnings,
@@ -128,7 +180,7 @@ def result_json(name, recording, evaluation):
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        params, steady = load_settings(args)
+        params, steady, given = load_settings(args)
     except ConfigError as exc:
         print(f'analyze: {exc}', file=sys.stderr)
         return 2
@@ -149,9 +201,18 @@ def main(argv=None):
                   'cover what it holds', file=sys.stderr)
         for warning in recording.warnings:
             print(f'analyze: warning: {path}: {warning}', file=sys.stderr)
-        evaluation = trial.evaluate(recording.trial, params.conductance_max, params.voltage_max,
-                                    steady)
-        results[name] = {'recording': recording, 'evaluation': evaluation}
+        try:
+            valve, bag_steady, parameters, messages = recording_settings(
+                path, recording, params, steady, given)
+        except bag_metadata.MetadataError as exc:
+            print(f'analyze: {exc}', file=sys.stderr)
+            failed = True
+            continue
+        for message in messages:
+            print(f'analyze: {message}', file=sys.stderr)
+        evaluation = trial.evaluate(recording.trial, valve, bag_steady)
+        results[name] = {'recording': recording, 'evaluation': evaluation, 'valve': valve,
+                         'parameters': parameters}
         if args.verbose:
             print(f'{path}: {recording.messages_read} messages of '
                   f'{", ".join(recording.topics.values())} read in '
@@ -163,13 +224,14 @@ def main(argv=None):
             from . import plots
             root = Path(args.plots)
             for name, result in results.items():
-                plots.trial_figures(result['evaluation'], params, root / name, name)
+                plots.trial_figures(result['evaluation'], params, root / name, name,
+                                    valve=result['valve'])
             if len(results) > 1:
                 plots.overlay_figures({n: r['evaluation'] for n, r in results.items()}, root)
             if not args.quiet:
                 print(f'figures written under {root}')
         if args.json:
-            document = [result_json(n, r['recording'], r['evaluation'])
+            document = [result_json(n, r['recording'], r['evaluation'], r['parameters'])
                         for n, r in results.items()]
             Path(args.json).write_text(json.dumps(finite(document), indent=2) + '\n')
     except OSError as exc:

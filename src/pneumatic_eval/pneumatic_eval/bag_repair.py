@@ -8,10 +8,13 @@ full ROS 2 install; this does the same for the bags we write, without ROS:
 * every complete chunk is read (decompressed, its CRC checked) and its Schema, Channel and
   Message records are written, unchanged and in order, into a new file by
   :class:`pneumatic_eval.mcap_writer.McapWriter`, which adds the chunk and message
-  indexes, the rosbag2 Metadata record, the summary, the footer;
+  indexes, the rosbag2 Metadata record, the summary, the footer; the recording
+  parameters record (:mod:`pneumatic_eval.bag_metadata`), which the recorder writes before
+  the first chunk, is copied first;
 * the cut file is kept beside it as ``<name>_0.mcap.cut`` (nothing is deleted);
 * ``metadata.yaml`` is written from what was recovered (topics, types, offered QoS and
-  type hashes from the channels' metadata, counts, times), as BagRecorder writes it.
+  type hashes from the channels' metadata, counts, times; the recording parameters in
+  ``custom_data``), as BagRecorder writes it.
 
 A file that already has its summary is not rewritten; only a missing metadata.yaml is
 written. A damaged chunk (CRC mismatch, undecodable) is skipped and counted.
@@ -25,10 +28,11 @@ import struct
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from . import bag_reader
+from . import bag_metadata, mcap_reading
 from .mcap_recorder import LIBRARY, METADATA_VERSION, dump_yaml
 from .mcap_writer import MAGIC, OP_CHANNEL, OP_HEADER, OP_MESSAGE, OP_SCHEMA, McapWriter
 
@@ -95,7 +99,7 @@ def _records(data):
         pos = end
 
 
-def mcap_of(path):
+def mcap_of(path: str | os.PathLike) -> Path:
     """The .mcap file of a bag directory (or the file itself)."""
     path = Path(path)
     if not path.exists():
@@ -173,7 +177,7 @@ class _Discard:
         pass
 
 
-def bag_information(file_name, copy, custom_data):
+def bag_information(file_name: str, copy: _Copy, custom_data: dict[str, str]) -> dict[str, Any]:
     """rosbag2's BagMetadata (version 9) of the recovered messages, as BagRecorder writes it."""
     start = copy.start or 0
     duration = (copy.end - start) if copy.end is not None else 0
@@ -213,7 +217,7 @@ def _read_chunks(mcap, copy, result):
         copy.chunk(data)
 
 
-def repair(path):
+def repair(path: str | os.PathLike) -> RepairResult:
     """Make the bag at ``path`` (directory or .mcap file) whole; see the module docstring.
 
     :returns: :class:`RepairResult`.
@@ -222,10 +226,11 @@ def repair(path):
     target = mcap_of(path)
     directory = target.parent
     try:
-        mcap = bag_reader._McapFile(target)
-    except bag_reader.BagError as exc:
+        mcap = mcap_reading.McapFile(target)
+    except mcap_reading.BagError as exc:
         raise RepairError(str(exc)) from None
     metadata_path = directory / 'metadata.yaml'
+    recorded = bag_metadata.metadata_records(target).get(bag_metadata.RECORD_NAME) or {}
     try:
         if not mcap.truncated:
             result = RepairResult(target, repaired=False)
@@ -241,6 +246,8 @@ def repair(path):
             with open(temporary, 'wb') as stream:
                 writer = McapWriter(stream, compression=compression)
                 writer.start(profile=profile, library=LIBRARY + ' (repaired)')
+                if recorded:            # the recording parameters, first as the recorder has them
+                    writer.add_metadata(bag_metadata.RECORD_NAME, recorded)
                 copy = _Copy(writer)
                 _read_chunks(mcap, copy, result)
                 if not copy.messages:
@@ -248,8 +255,8 @@ def repair(path):
                     temporary.unlink()
                     raise RepairError(f'{target}: no complete chunk to recover'
                                       + (f' ({result.problem})' if result.problem else ''))
-                information = bag_information(target.name, copy, {'repaired_from': target.name
-                                                                  + CUT_SUFFIX})
+                information = bag_information(target.name, copy, {
+                    'repaired_from': target.name + CUT_SUFFIX, **recorded})
                 writer.add_metadata('rosbag2', {'serialized_metadata': dump_yaml(information)})
                 writer.finish()
                 stream.flush()
@@ -260,7 +267,7 @@ def repair(path):
         os.replace(target, target.with_name(target.name + CUT_SUFFIX))
         os.replace(temporary, target)
     else:
-        information = bag_information(target.name, copy, {})
+        information = bag_information(target.name, copy, recorded)
     result.messages = copy.messages
     result.counts = {copy.channels[c][0]: n for c, n in copy.counts.items()}
     text = dump_yaml({'rosbag2_bagfile_information': information})
@@ -279,7 +286,7 @@ def _first_compression(mcap):
     return _str(mcap.buf, pos)[0]
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='repair_bag', description='Make bags cut by a killed recorder whole again: '
         'summary, footer and metadata.yaml (the cut file is kept as *.mcap.cut).')

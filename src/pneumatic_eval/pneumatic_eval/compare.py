@@ -1,7 +1,9 @@
 """compare: the paper's experiment over real ROS 2 topics, one controller after another.
 
-For each controller, four node processes in the caller's ROS domain: evaluator_node
-(recording), the controller, reference_node and plant_node; lockstep by default
+For each controller (a law of the registry, :mod:`pneumatic_controllers.laws`: the paper's
+pid, fl, smc and any law another distribution installs), four node processes in the
+caller's ROS domain: evaluator_node (recording), controller_node running that law (as
+node ``<law>_node``), reference_node and plant_node; lockstep by default
 (deterministic), or realtime. When the trial's duration is reached the plant and the
 evaluator stop by themselves; the rest is stopped, and every process is stopped on error
 or Ctrl-C. Then the table of the paper's figures beside ours is printed, and DIR holds
@@ -9,6 +11,12 @@ summary.json, each run's bag (with the evaluator's report.json) and its figures.
 
     ros2 run pneumatic_eval compare --out DIR [--force] [--controllers pid,fl,smc]
         [--duration S] [--mode lockstep|realtime] [--plant sim|emulator] [--priority P]
+        [--params-file FILE ...]
+
+``--params-file`` (repeatable) goes to every node after config/ (a law's own section
+``<law>_node`` included: a law installed without a section in config/nodes.yaml brings its
+parameters this way). A law the paper does not treat has ``n/a`` in the paper's columns,
+with the reason.
 
 DIR must be new, empty, or an earlier run of compare; a non-empty directory compare did
 not make is refused unless ``--force``. Re-run into its own run, compare replaces the runs
@@ -36,122 +44,32 @@ controller, reference and evaluator (docs/hardware.md).
 import argparse
 import contextlib
 import json
-import os
 import signal
 import sys
 import time
 from pathlib import Path
 
+from pneumatic_common import realtime
+from pneumatic_common.params import (ConfigError, config_dir, default_files, load_parameters,
+                                     read_file)
+from pneumatic_controllers import laws
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, config_dir, load_parameters
-from pneumatic_plant import realtime
-from pneumatic_plant.realtime import LOOP_PRIORITIES
 
 from . import paper, run_directory
 from .compare_summary import format_table, summary_entry
-from .processes import ProcessGroup, ros_environment, wait_any
+from .compare_trial import RunError, run_trial
+from .processes import ros_environment
 
-CONTROLLERS = {'pid': 'pid_node', 'fl': 'fl_node', 'smc': 'smc_node'}
-REPORT_NAME = 'report.json'
 #: Exit code: every trial ran, but one has no I(e,u) (a contract topic missing, or no
 #: sample had both an error and a command); the table and summary.json say which.
 EXIT_INCOMPLETE = 3
 
-
-class RunError(RuntimeError):
-    """A run did not complete; the message says which node and where its log is."""
-
-
 PLANTS = ('sim', 'emulator')
 
 
-def realtime_arguments(priority: int) -> dict:
-    """role -> ``-p`` arguments (:func:`pneumatic_plant.realtime.realtime_arguments`) with
-    the controller at SCHED_FIFO ``priority``; every role empty for 0 (config/ decides)."""
-    return {role: realtime.realtime_arguments(role, priority) for role in LOOP_PRIORITIES}
-
-
-def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: dict,
-              timeout: float, plant_kind: str = 'sim', priority: int = 0) -> dict:
-    """Run one trial; returns the evaluator's report (dict). Raises RunError.
-
-    ``duration`` and ``timeout`` (the wall-clock limit of the run) in s; ``mode``
-    'lockstep' or 'realtime'; ``env`` the nodes' environment (:func:`ros_environment`).
-
-    ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
-    driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority and the
-    other nodes above it (:func:`realtime_arguments`; device_emulator as the plant side)."""
-    run_dir = out_dir / controller
-    bag = run_dir / 'bag'
-    logs = run_dir / 'logs'
-    lockstep = mode == 'lockstep'
-    sim_time = ['-p', f'use_sim_time:={"true" if lockstep else "false"}']
-    rt = realtime_arguments(priority)
-    plant_rt = rt['plant']
-    with ProcessGroup(env, logs) as group:
-        evaluator = group.start('pneumatic_eval', 'evaluator_node', '--ros-args',
-                                '-p', f'output:={bag}', '-p', f'duration:={duration}',
-                                *sim_time, *rt['recorder'])
-        group.start('pneumatic_controllers', CONTROLLERS[controller], '--ros-args',
-                    *rt['controller'])
-        if lockstep:
-            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
-                        *rt['reference'])
-            plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
-                                '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
-                                '-p', 'lockstep_subscribers:=2', *plant_rt)
-        else:
-            # Realtime: the reference first, so that the plant's samples (from which the
-            # evaluator counts the trial) start within it; the plant side runs until
-            # stopped (a wall-clock limit of its own would cut a trial that starts late
-            # on a busy machine): the run's timeout and compare's exit bound it.
-            group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
-                        *rt['reference'])
-            if plant_kind == 'emulator':
-                emulator = group.start('pneumatic_plant', 'device_emulator', '--duration', '0')
-                if priority > 0:      # a plain process: its priority is set from here
-                    try:
-                        os.sched_setscheduler(emulator.pid, os.SCHED_FIFO, os.sched_param(
-                            realtime.role_priority('plant', priority)))
-                    except OSError as exc:
-                        print(f'compare: device_emulator stays at normal priority ({exc})',
-                              file=sys.stderr)
-                # The emulator is the simulated path: the managed driver configures and
-                # activates itself (on a rig this stays off: docs/hardware.md).
-                # configure waits for the emulator's first frame: a slow start on a
-                # loaded machine must not fail the trial (the rig's default is 5 s).
-                plant = group.start('pneumatic_plant', 'driver_node', '--ros-args',
-                                    '-p', 'autostart:=true', '-p', 'configure_timeout:=30.0',
-                                    *plant_rt)
-            else:
-                plant = group.start('pneumatic_plant', 'plant_node', '--ros-args',
-                                    '-p', 'clock_mode:=realtime', '-p', 'duration:=0.0',
-                                    *plant_rt)
-        deadline = time.monotonic() + timeout
-        finished = wait_any([evaluator, plant] + group.processes, timeout)
-        if finished is None:
-            raise RunError(f'{controller}: no result within {timeout:.0f} s; logs in {logs}')
-        if finished is not evaluator:
-            if finished.poll() != 0 or finished is not plant:
-                raise RunError(f'{controller}: {finished.name} exited with code '
-                               f'{finished.poll()} before the trial ended; see '
-                               f'{finished.log_path}')
-            try:
-                evaluator.wait(max(1.0, deadline - time.monotonic()))
-            except Exception as exc:
-                raise RunError(f'{controller}: evaluator did not finish; see '
-                               f'{evaluator.log_path}') from exc
-        if evaluator.poll() != 0:
-            raise RunError(f'{controller}: evaluator_node exited with code {evaluator.poll()}; '
-                           f'see {evaluator.log_path}')
-    report_path = bag / REPORT_NAME
-    if not report_path.is_file():
-        raise RunError(f'{controller}: no {REPORT_NAME} in {bag}')
-    return json.loads(report_path.read_text())
-
-
-def assumptions(axis, duration, mode):
-    """The values the paper leaves out, as this comparison used them."""
+def assumptions(axis, duration, mode, files=None):
+    """The values the paper leaves out, as this comparison used them (``files``: the
+    parameter files read, default config/)."""
     return {
         'supply_pressure_pa': axis.supply_pressure,
         'initial_pressures_pa': [axis.initial_pressure_1, axis.initial_pressure_2],
@@ -160,7 +78,7 @@ def assumptions(axis, duration, mode):
         'valve_voltage_max_v': axis.voltage_max,
         'trial_duration_s': duration,
         'mode': mode,
-        'sample_rate_hz': load_parameters('plant_node')['rate_hz'],
+        'sample_rate_hz': load_parameters('plant_node', files)['rate_hz'],
         'solver': 'classic RK4, sub-steps per 1 ms chosen from the local stiffness',
         'index_u': 'u = C_max * V / voltage_max (m^3/(s Pa)), as the paper defines it',
         'config': str(config_dir()),
@@ -168,13 +86,14 @@ def assumptions(axis, duration, mode):
     }
 
 
-def write_figures(out_dir: Path, controllers: list[str]) -> int:
+def write_figures(out_dir: Path, controllers: list[str], params_files=()) -> int:
     """The paper's figures for each run and overlaid, through analyze (same core);
     returns analyze's exit code."""
     from . import analyze
     bags = [out_dir / c / 'bag' for c in controllers]
     return analyze.main([*map(str, bags), '--plots', str(out_dir / 'figures'),
-                         '--labels', ','.join(controllers), '--quiet'])
+                         '--labels', ','.join(controllers), '--quiet',
+                         *(a for f in params_files for a in ('--params-file', str(f)))])
 
 
 def parse_args(argv):
@@ -183,8 +102,9 @@ def parse_args(argv):
                         help='output directory: new, empty, or an earlier run of compare')
     parser.add_argument('--force', action='store_true',
                         help='write into a non-empty directory compare did not make')
+    installed = laws.names()
     parser.add_argument('--controllers', default='pid,fl,smc',
-                        help='comma-separated, from: ' + ', '.join(CONTROLLERS))
+                        help='comma-separated, from the installed laws: ' + ', '.join(installed))
     parser.add_argument('--duration', type=float, default=5.0, help='trial length, s')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     parser.add_argument('--plant', choices=PLANTS, default='sim',
@@ -192,17 +112,26 @@ def parse_args(argv):
                              '(the hardware path; realtime only)')
     parser.add_argument('--priority', type=int, default=0, metavar='P',
                         help='SCHED_FIFO P for the controller and the other nodes above it '
-                             '(pneumatic_plant.realtime.LOOP_PRIORITIES: recorder, plant side, '
+                             '(pneumatic_common.realtime.LOOP_PRIORITIES: recorder, plant side, '
                              'reference), plant side and controller memory locked (needs '
                              'permission; default 0: config/)')
+    parser.add_argument('--params-file', action='append', default=[], type=Path,
+                        metavar='FILE', help='parameter file every node reads after config/ '
+                                             '(repeatable)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='wall-clock limit per run, s (default 60 + 20 x duration)')
     args = parser.parse_args(argv)
     args.controllers = list(dict.fromkeys(c.strip() for c in args.controllers.split(',')
                                           if c.strip()))
-    unknown = [c for c in args.controllers if c not in CONTROLLERS]
+    unknown = [c for c in args.controllers if c not in installed]
     if unknown or not args.controllers:
-        parser.error(f'unknown controller(s) {unknown}; choose from {", ".join(CONTROLLERS)}')
+        parser.error(f'unknown controller(s) {unknown}; choose from the installed laws: '
+                     f'{laws.describe_installed()}')
+    for path in args.params_file:
+        try:
+            read_file(path)
+        except ConfigError as exc:
+            parser.error(f'--params-file: {exc}')
     if not args.duration > 0:
         parser.error('--duration must be > 0')
     top = realtime.max_controller_priority()
@@ -232,7 +161,7 @@ def carried_over(out_dir: Path, rerun: list[str]) -> dict:
               'carried over into the new one', file=sys.stderr)
         return {}
     return {c: entry for c, entry in earlier.items()
-            if c in CONTROLLERS and c not in rerun and isinstance(entry, dict)
+            if c in laws.names() and c not in rerun and isinstance(entry, dict)
             and run_directory.recover(out_dir, c) and (out_dir / c / 'bag').is_dir()}
 
 
@@ -309,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         replacements = None
         try:
             try:
-                axis = AxisParameters.from_parameters(load_parameters('plant_node'))
+                axis = AxisParameters.from_parameters(
+                    load_parameters('plant_node', parameter_files(args)))
             except ConfigError as exc:
                 print(f'compare: {exc}', file=sys.stderr)
                 return 2
@@ -336,13 +266,19 @@ def main(argv: list[str] | None = None) -> int:
             return 130
 
 
+def parameter_files(args) -> list:
+    """config/'s files, then ``--params-file``'s, as compare and its nodes read them."""
+    return default_files() + list(args.params_file)
+
+
 def _run(args, axis, out_dir: Path, replacements, interrupts) -> dict | None:
     """Every trial, one after another: the summary of the new runs, or None (the error
     printed, the earlier runs put back) if one failed."""
     env = ros_environment()
     timeout = args.timeout or 60.0 + 20.0 * args.duration
-    summary = {'paper': {c: paper.REPORTED[c] for c in args.controllers}, 'controllers': {},
-               'assumptions': assumptions(axis, args.duration, args.mode)}
+    summary = {'paper': {c: paper.reported(c) for c in args.controllers}, 'controllers': {},
+               'assumptions': assumptions(axis, args.duration, args.mode,
+                                          parameter_files(args))}
     summary['assumptions'].update(plant=args.plant, realtime_priority=args.priority)
     try:
         for controller in args.controllers:
@@ -352,7 +288,7 @@ def _run(args, axis, out_dir: Path, replacements, interrupts) -> dict | None:
             with interrupts.held():
                 replacements.begin(controller)
             report = run_trial(controller, out_dir, args.duration, args.mode, env, timeout,
-                               args.plant, args.priority)
+                               args.plant, args.priority, tuple(args.params_file))
             summary['controllers'][controller] = summary_entry(report, controller, args.mode)
             summary['controllers'][controller]['wall_time_s'] = round(time.monotonic() - t0, 2)
     except RunError as exc:
@@ -368,7 +304,7 @@ def _merge(summary: dict, earlier: dict) -> None:
     new = summary['controllers']
     order = list(dict.fromkeys([*earlier, *new]))
     summary['controllers'] = {c: new[c] if c in new else earlier[c] for c in order}
-    summary['paper'] = {c: paper.REPORTED[c] for c in order}
+    summary['paper'] = {c: paper.reported(c) for c in order}
     summary['carried_over'] = list(earlier)
 
 
@@ -397,7 +333,7 @@ def _finish(args, out_dir: Path, summary: dict, earlier: dict, replacements,
         print(f'compare: WARNING: {warning}', file=sys.stderr)
     # An incomplete trial's bag may lack a topic the figures need: figures of the others.
     complete = [c for c, e in entries.items() if not e.get('incomplete')]
-    if complete and write_figures(out_dir, complete) != 0:
+    if complete and write_figures(out_dir, complete, args.params_file) != 0:
         print('compare: figures could not be written (see above)', file=sys.stderr)
         return 1
     print(f'compare: summary.json, bags and figures in {out_dir}')

@@ -3,64 +3,22 @@ comparison table (the paper's figures beside ours). A figure that cannot be comp
 None in summary.json, with its reason under ``unavailable``, and ``n/a [k]`` in the table
 with note k giving the reason. ROS-free.
 """
-import math
-from collections.abc import Sequence
 from pathlib import Path
 
+from . import metrics
+from .metrics import FIGURES, available, unavailable
 
-#: The figures of a run that summary.json holds (None where not computed).
-FIGURES = ('I_eu', 'rms_error_m', 'max_abs_error_m', 'steady_max_abs_error_m',
-           'rms_voltage_v', 'max_abs_voltage_v')
-
-
-def _available(value):
-    return isinstance(value, (int, float)) and math.isfinite(value)
+__all__ = ('FIGURES', 'format_table', 'summary_entry', 'unavailable')
 
 
-def unavailable(metrics: dict, missing_topics: Sequence[str] = (),
-                topics: dict | None = None) -> dict:
-    """Why each figure of ``metrics`` (a report's, JSON: None where not computed) is missing.
+def summary_metrics() -> tuple:
+    """The metrics of a run that summary.json holds (figures None where not computed)."""
+    return tuple(m for m in metrics.METRICS if m.summary)
 
-    :param missing_topics: roles of the contract topics the evaluator found missing.
-    :param topics: role -> topic name (the report's ``topics``), to name them.
-    :returns: {figure: reason} for the figures of :data:`FIGURES` that are None or NaN.
-    """
-    topics = topics or {}
-    samples = metrics.get('samples') or 0
 
-    def first(*reasons):
-        return next((r for r in reasons if r), None)
-
-    def absent(*roles):
-        names = [topics.get(r, r) for r in roles if r in missing_topics]
-        return f'{", ".join(names)} missing (the evaluator\'s warnings say why)' if names else None
-
-    def every(count, text):
-        return text if samples > 0 and (metrics.get(count) or 0) >= samples else None
-
-    few = f'{samples} state sample(s): too few for a figure' if samples < 2 else None
-    error = first(absent('state', 'reference'), few,
-                  every('uncovered_reference', 'no sample lies within the reference'),
-                  every('non_finite_position', 'no finite position'),
-                  'no sample has a finite error')
-    voltage = first(absent('command'), few,
-                    every('unmatched_command', 'no command answered any sample'),
-                    'no finite command voltage')
-    steady_from = metrics.get('steady_state_after_s')
-    steady_from = 1.0 if steady_from is None else steady_from
-    reasons = {
-        'I_eu': first(absent(*missing_topics), few,
-                      None if _available(metrics.get('rms_error_m')) else error,
-                      None if _available(metrics.get('rms_voltage_v')) else voltage,
-                      'no interval between two samples with both an error and a command'),
-        'rms_error_m': error, 'max_abs_error_m': error,
-        'steady_max_abs_error_m': first(
-            None if _available(metrics.get('max_abs_error_m')) else error,
-            f'no error sample from {steady_from:g} s on, where the steady state starts '
-            '(the trial is shorter)'),
-        'rms_voltage_v': voltage, 'max_abs_voltage_v': voltage,
-    }
-    return {key: reasons[key] for key in FIGURES if not _available(metrics.get(key))}
+def table_metrics() -> tuple:
+    """The metrics compare's table shows, in its order."""
+    return tuple(m for m in metrics.METRICS if m.column is not None)
 
 
 def summary_entry(report: dict, controller: str, mode: str) -> dict:
@@ -72,10 +30,10 @@ def summary_entry(report: dict, controller: str, mode: str) -> dict:
     m = report['metrics']
     missing = list(report.get('missing_topics') or [])
     topics = report.get('topics') or {}
-    entry = {key: m.get(key) if _available(m.get(key)) else None for key in FIGURES}
+    entry = {metric.name: m.get(metric.name) if available(m.get(metric.name)) else None
+             for metric in summary_metrics()}
     entry.update({
-        'samples': m['samples'], 'duration_s': m['duration_s'],
-        'unmatched_command': m.get('unmatched_command'), 'mode': mode,
+        'mode': mode,
         'bag': str(Path(controller) / 'bag'),
         'missing_topics': missing,
         'lost_messages': dict(report.get('lost_messages') or {}),
@@ -99,29 +57,46 @@ def summary_entry(report: dict, controller: str, mode: str) -> dict:
 
 
 def format_table(summary: dict) -> str:
-    """The comparison table as text: the paper's figures beside ours. A figure that could
-    not be computed is shown as ``n/a [k]``, note k below the table giving the reason."""
+    """The comparison table as text: the paper's figures beside ours, a column per metric
+    of :func:`table_metrics`. A figure that could not be computed is shown as ``n/a [k]``, note k
+    below the table giving the reason; so is a law the paper has no figure for, when its
+    paper entry gives the reason (:func:`pneumatic_eval.paper.reported`), else ``-``."""
     notes = {}
 
-    def cell(entry, name, key, scale, fmt, width, unit=''):
-        value = entry.get(key)
-        if _available(value):
-            return f'{value * scale:>{width}{fmt}}{unit}'
-        reason = entry.get('unavailable', {}).get(key, 'not computed')
+    def cell(entry, name, metric):
+        value = entry.get(metric.name)
+        if available(value):
+            return metric.column.cell(value, metric.scale)
+        reason = entry.get('unavailable', {}).get(metric.name, 'not computed')
         k = notes.setdefault((name, reason), len(notes) + 1)
-        return f'{f"n/a [{k}]":>{width + len(unit)}}'
+        return metric.column.blank(f'n/a [{k}]')
 
-    lines = [f'{"controller":<11}{"I(e,u) paper":>14}{"I(e,u) ours":>13}'
-             f'{"max|e| paper":>14}{"max|e| ours*":>14}{"RMS e ours":>12}{"RMS V":>8}']
+    def paper_cell(theirs, name, metric):
+        value = theirs.get(metric.paper)
+        if available(value):
+            return metric.paper_column.cell(value, metric.scale)
+        reason = theirs.get('unavailable', {}).get(metric.paper)   # paper.reported
+        if reason is None:
+            return metric.paper_column.blank('-')
+        k = notes.setdefault((name, reason), len(notes) + 1)
+        return metric.paper_column.blank(f'n/a [{k}]')
+
+    columns = table_metrics()
+    header = f'{"controller":<11}'
+    for metric in columns:
+        if metric.paper is not None:
+            header += metric.paper_column.blank(metric.paper_column.header)
+        header += metric.column.blank(metric.column.header)
+    lines = [header]
     for name, ours in summary['controllers'].items():
-        theirs = summary['paper'][name]
-        lines.append(f'{name:<11}{theirs["I_eu"]:>14.4e}'
-                     + cell(ours, name, 'I_eu', 1.0, '.4e', 13)
-                     + f'{theirs["max_error_m"] * 1e3:>11.2f} mm'
-                     + cell(ours, name, 'steady_max_abs_error_m', 1e3, '.3f', 11, ' mm')
-                     + cell(ours, name, 'rms_error_m', 1e3, '.3f', 9, ' mm')
-                     + cell(ours, name, 'rms_voltage_v', 1.0, '.2f', 8))
-    ranked = [c for c, entry in summary['controllers'].items() if _available(entry['I_eu'])]
+        theirs = summary.get('paper', {}).get(name) or {}
+        row = f'{name:<11}'
+        for metric in columns:
+            if metric.paper is not None:
+                row += paper_cell(theirs, name, metric)
+            row += cell(ours, name, metric)
+        lines.append(row)
+    ranked = [c for c, entry in summary['controllers'].items() if available(entry['I_eu'])]
     ranked.sort(key=lambda c: summary['controllers'][c]['I_eu'])
     unranked = [c for c in summary['controllers'] if c not in ranked]
     lines.append('* max |e| after the first reference period; ranking by I(e,u): '

@@ -2,17 +2,19 @@
 
 Subscribes to ``state``, both chamber pressures, ``valve/command``, ``reference``,
 ``/clock`` and ``/diagnostics`` with the recorder's QoS (reliable, depth
-interfaces.SAMPLE_HISTORY_DEPTH). Every ``take_period`` s (wall clock) it takes the messages
+contract.SAMPLE_HISTORY_DEPTH). Every ``take_period`` s (wall clock) it takes the messages
 waiting in those subscriptions (:class:`pneumatic_eval.polled_subscription.PolledSubscription`:
 serialized bytes, no executor callback per message), merges them in the order they were
 received, and writes each message's bytes unchanged into a bag directory
 (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = when the middleware received
 it, on the system clock, or with ``use_sim_time:=true`` the simulated time of the last
 ``/clock`` received before it; publish time = the header stamp in the bytes. A topic's
-channel is created at its first message, with the QoS its publishers offer.
+channel is created at its first message, with the QoS its publishers offer. Before any
+message the bag gets the recording parameters (:meth:`EvaluatorNode.recording_parameters`:
+the valve and steady_state_after, read-only here), which ``analyze`` evaluates it with.
 
 The sample messages' bytes are kept; every ``metrics_period`` s (wall clock) they are
-decoded a block at a time (:mod:`pneumatic_plant.cdr`'s vectorized decoders) into a
+decoded a block at a time (:mod:`pneumatic_common.cdr_batch`) into a
 :class:`pneumatic_eval.trial.TrialBuilder`, and the trial so far is
 evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
@@ -20,7 +22,7 @@ they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the
 
 The trial ends when ``duration`` s of sample time have been recorded (in realtime counted
 from the first sample at which the commands and the reference have arrived too:
-:meth:`EvaluatorNode._trial_start`) and the pressures and commands have caught up (in
+:meth:`pneumatic_eval.trial_end.TrialEnd.start`) and the pressures and commands have caught up (in
 realtime at most ``end_timeout`` s of wall time later; in lockstep a stream not there by
 then is an error, exit 1), or on SIGINT/SIGTERM:
 the node then writes ``report.json`` (the final metrics, computed from exactly what the bag
@@ -31,63 +33,40 @@ fewer than 10 % of the state samples matched) gets no index: ``I_eu`` null and t
 in ``missing_topics`` of report.json, the reason in ``warnings``, and an ERROR status on
 /diagnostics while it lasts.
 """
-import bisect
-import json
 import sys
 import time
-from operator import itemgetter
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import FluidPressure, JointState
-from trajectory_msgs.msg import JointTrajectory
 
-from pneumatic_plant import cdr, diagnostics, interfaces, stop_signals
-from pneumatic_plant.node_logging import log
-from pneumatic_plant.node_support import ParameterBinding, run
-from pneumatic_plant.realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
-                                      realtime_settings)
-from pneumatic_plant.params import ConfigError
+from pneumatic_common import cdr, contract, diagnostics, stop_signals
+from pneumatic_common.node_logging import log
+from pneumatic_common.node_parameters import ParameterBinding
+from pneumatic_common.node_runtime import run
+from pneumatic_common.params import ConfigError
+from pneumatic_common.realtime import apply_realtime_settings, realtime_settings
 
-from . import trial
-from .evaluator_settings import EvaluatorSettings, default_output
+from . import bag_metadata, evaluator_report, trial
+from .evaluator_report import REPORT_NAME
+from .evaluator_settings import SCHEMA, EvaluatorSettings, default_output
 from .mcap_recorder import BagRecorder, QosProfile, RecorderError
-from .json_finite import finite
 from .polled_subscription import PolledSubscription
+from .receive_order import ReceiveOrder, lost_messages
 from .sample_blocks import add_block
+from .trial_end import TrialEnd
 
-#: role -> (topic, message class, the contract's offered QoS when no publisher is known).
-STREAMS = {
-    'state': (interfaces.STATE_TOPIC, JointState, interfaces.sample_publisher_qos),
-    'pressure_1': (interfaces.PRESSURE_TOPICS[0], FluidPressure, interfaces.sample_publisher_qos),
-    'pressure_2': (interfaces.PRESSURE_TOPICS[1], FluidPressure, interfaces.sample_publisher_qos),
-    'command': (interfaces.COMMAND_TOPIC, JointState, interfaces.sample_publisher_qos),
-    'reference': (interfaces.REFERENCE_TOPIC, JointTrajectory, interfaces.reference_publisher_qos),
-    'clock': (interfaces.CLOCK_TOPIC, ClockMsg, interfaces.clock_publisher_qos),
-    'diagnostics': (interfaces.DIAGNOSTICS_TOPIC, DiagnosticArray,
-                    lambda: interfaces.control_subscriber_qos(depth=10)),
-}
-REPORT_NAME = 'report.json'
-#: ns: a take records the messages received up to this long before it and holds the
-#: newer ones for the next take, so that the bag is in receive order across topics. (The
-#: middleware stamps a message some time before it can be taken: up to ~0.4 ms measured
-#: here under load.)
-RECEIVE_ORDER_WINDOW_NS = 5_000_000
-#: The streams besides the state that I(e, u) needs; in realtime the trial's duration counts
-#: from the first sample at which each has arrived (the pressures come with the state).
-INDEX_ROLES = ('command', 'reference')
+#: role -> (topic, message class, the contract's offered QoS when no publisher is known),
+#: every stream of the contract (contract.STREAMS).
+STREAMS = {stream.role: (stream.topic, stream.message_class(), stream.publisher_qos)
+           for stream in contract.STREAMS}
 #: Lockstep: the streams whose publishers the recorder must have matched before it
 #: subscribes to state (and so lets the plant start).
 LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
 #: loses at most this much (docs/evaluation.md).
 CHUNK_DURATION = 0.5
-#: s: a recorder whose newest taken message is older than this is falling behind (WARN): half
-#: of interfaces.SAMPLE_HISTORY_DEPTH samples (10 s at 1 kHz), beyond which they are lost.
-LAG_WARN_S = 5.0
 
 
 class EvaluatorNode(Node):
@@ -100,40 +79,34 @@ class EvaluatorNode(Node):
         self.exit_code = 0
         self._binding = ParameterBinding(
             self, EvaluatorSettings.from_parameters, on_change=self._on_settings,
-            read_only=('output', 'duration', 'compression', 'chunk_size', 'take_period',
-                       *REALTIME_PARAMETERS))
+            read_only=bag_metadata.RECORDED, schema=SCHEMA)
         self.settings = self._binding.value
         # A recorder that the loop's real-time processes starve falls behind and loses
         # messages: it runs at a priority of its own (docs/performance.md).
         apply_realtime_settings(self, *realtime_settings(self._binding.values))
         output = Path(self.settings.output) if self.settings.output else default_output()
         try:
-            self.recorder = BagRecorder(output, self.settings.compression,
-                                        self.settings.chunk_size, custom_data={
-                                            'recorded_by': self.get_fully_qualified_name(),
-                                            'valve.conductance_max':
-                                                repr(self.settings.axis.conductance_max),
-                                            'valve.voltage_max':
-                                                repr(self.settings.axis.voltage_max)},
-                                        chunk_duration_ns=round(CHUNK_DURATION * 1e9))
+            self.recorder = BagRecorder(
+                output, self.settings.compression, self.settings.chunk_size,
+                custom_data={'recorded_by': self.get_fully_qualified_name()},
+                parameters=self.recording_parameters(),
+                chunk_duration_ns=round(CHUNK_DURATION * 1e9))
         except RecorderError as exc:
             raise ConfigError(f'parameter "output" = {str(output)!r}: {exc}') from None
         self.builder = trial.TrialBuilder()
         self.undecodable = 0
         self.end_reason = 'stopped'
         self._channels = {}
-        self._first_stamp = None
+        self._end = TrialEnd()
         self._last_stamp = {role: None for role in STREAMS}
         self._pending = {role: [] for role in ('state', 'pressure_1', 'pressure_2', 'command',
                                                'reference')}
         self._layouts = {}
-        self._end_stamp = None
-        self._ending_since = None
         self._finished = False
         self._closed = False
         self._next_evaluation = 0.0
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.diag_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         self._sim_time = self.get_clock().ros_time_is_active
         self._recorded = {}
         # Every role's topic name as resolved (remappings, namespace), before its
@@ -148,8 +121,7 @@ class EvaluatorNode(Node):
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
         self._sim_now_ns = None         # the last /clock taken (simulated time)
-        self._max_lag_ns = 0            # the longest lag of a take (PolledSubscription.lag_ns)
-        self._held = []                 # (receive time, role, bytes) for the next take
+        self._order = ReceiveOrder()    # taken messages not yet written, the longest lag
         self.create_timer(0.05, self._on_housekeeping, clock=self._wall)
         self.get_logger().info(f'recording into {self.recorder.directory}'
                                + (f' for {self.settings.duration:g} s of sample time'
@@ -158,10 +130,18 @@ class EvaluatorNode(Node):
     def _on_settings(self, settings):
         self.settings = settings
 
+    def recording_parameters(self) -> dict:
+        """What the figures are computed with, for the bag's metadata (bag_metadata.RECORDED):
+        analyze evaluates the bag with these rather than with its own config/."""
+        valve = self.settings.axis.valve
+        return {'valve.conductance_max': repr(valve.conductance_max),
+                'valve.voltage_max': repr(valve.voltage_max),
+                'steady_state_after': repr(float(self.settings.steady_state_after))}
+
     # -- recording -------------------------------------------------------------------
     def _subscribe(self, role):
         topic, msg_type, _ = STREAMS[role]
-        sub = PolledSubscription(self, msg_type, topic, interfaces.recorder_subscriber_qos())
+        sub = PolledSubscription(self, msg_type, topic, contract.recorder_subscriber_qos())
         self._recorded[role], self._topics[role] = sub, sub.topic_name
 
     def _subscribe_state_when_matched(self):
@@ -190,34 +170,17 @@ class EvaluatorNode(Node):
             except Exception:  # noqa: BLE001 - rcl fails once Ctrl-C shut the context down
                 offered = []
             self._channels[role] = self.recorder.add_topic(
-                topic, interfaces.TOPIC_TYPES[STREAMS[role][0]],
+                topic, contract.TOPIC_TYPES[STREAMS[role][0]],
                 offered or [QosProfile.from_rclpy(STREAMS[role][2]())])
         return self._channels[role]
 
     def _take(self, final=False):
         """Record the messages waiting, in the order they were received: all of them if
-        ``final``, else those received RECEIVE_ORDER_WINDOW_NS before now or earlier.
-
-        Taken messages stay in ``self._held`` until written (an exception or a signal in
-        between loses none of them)."""
+        ``final``, else those received receive_order.RECEIVE_ORDER_WINDOW_NS before now or
+        earlier (:meth:`pneumatic_eval.receive_order.ReceiveOrder.take`)."""
         if self._finished:
             return
-        held = self._held
-        for role, sub in self._recorded.items():
-            if sub.take(held, role) and role != 'diagnostics' and sub.lag_ns > self._max_lag_ns:
-                self._max_lag_ns = sub.lag_ns
-        held.sort(key=itemgetter(0))
-        ready = len(held)
-        if not final:
-            cutoff = time.time_ns() - RECEIVE_ORDER_WINDOW_NS
-            ready = bisect.bisect_right(held, cutoff, key=itemgetter(0))
-        written = 0
-        try:
-            for received_ns, role, data in held[:ready]:
-                self._on_message(role, data, received_ns)
-                written += 1
-        finally:
-            del held[:written]
+        self._order.take(self._recorded, self._on_message, final)
 
     def _log_time_ns(self, role, stamp, received_ns):
         """Receive time on the ROS clock: the middleware's receive time, or under
@@ -260,7 +223,7 @@ class EvaluatorNode(Node):
         self._last_stamp[role] = stamp
         if role == 'state':
             self._on_state_stamp(stamp)
-        elif self._ending_since is not None:
+        elif self._end.ending:
             self._check_end()
 
     def _decode_pending(self):
@@ -275,56 +238,22 @@ class EvaluatorNode(Node):
     def lost_messages(self) -> dict:
         """{topic: messages published and never received} for the recorded streams that
         lost any (publication sequence gaps; /diagnostics, with several writers, left out)."""
-        return {self._topics[role]: sub.gaps.lost for role, sub in self._recorded.items()
-                if role != 'diagnostics' and sub.gaps.lost}
+        return lost_messages(self._recorded, self._topics)
 
     def loss_warnings(self, timing: bool = False) -> list:
-        """One line per recorded stream that lost messages, one if the recorder fell
-        behind by more than LAG_WARN_S, and with ``timing`` (the report) one if the
-        realtime loop answered late (trial.late_commands)."""
-        lines = [f'{topic}: {lost} messages published and never recorded (the recorder fell '
-                 f'further behind than the publishers\' history of '
-                 f'{interfaces.SAMPLE_HISTORY_DEPTH} messages)'
-                 for topic, lost in self.lost_messages().items()]
+        """One line per recorded stream that lost messages, one if the recorder fell behind
+        by more than evaluator_report.LAG_WARN_S, and with ``timing`` (the report) one if
+        the realtime loop answered late (trial.late_commands)."""
+        late = ''
         if timing and not self._sim_time:
             late = trial.late_commands(self.builder.trial(), self._topics['command'])[2]
-            if late:
-                lines.append(late)
-        lag = self._max_lag_ns * 1e-9
-        if lag > LAG_WARN_S:
-            lines.append(f'the recorder fell {lag:.2f} s behind the publishers (at '
-                         f'{interfaces.SAMPLE_HISTORY_DEPTH} samples behind it loses them): '
-                         'it is short of CPU; see docs/performance.md')
-        return lines
+        return evaluator_report.loss_warnings(self.lost_messages(), self._order.max_lag_ns, late)
 
-    # -- end of the trial ------------------------------------------------------------
+    # -- end of the trial (pneumatic_eval.trial_end) ------------------------------------
     def _on_state_stamp(self, stamp):
-        if self._first_stamp is None:
-            self._first_stamp = stamp
-        if self._end_stamp is None and self.settings.duration > 0.0:
-            start = self._trial_start(stamp)
-            if start is not None:
-                self._end_stamp = start + round(self.settings.duration * 1e9)
-        if self._end_stamp is not None and stamp >= self._end_stamp and self._ending_since is None:
-            self._ending_since = time.monotonic()
+        if self._end.on_state(stamp, self._last_stamp, self.settings.duration, self._sim_time,
+                              time.monotonic()):
             self._check_end()
-
-    def _trial_start(self, stamp):
-        """The sample stamp from which ``duration`` counts (ns), or None while it waits.
-
-        Lockstep (use_sim_time): the first sample, so that the trial does not depend on the
-        order in which streams arrive. Realtime: the first sample at which the streams the
-        index needs besides the state (INDEX_ROLES) have been received (a recorder started
-        beside a running loop can be matched by one publisher seconds after another:
-        docs/evaluation.md), or, when one still
-        has not come ``duration`` s after the first sample, that instant: the trial then
-        ends without it and says so (:func:`pneumatic_eval.trial.completeness`)."""
-        if self._sim_time:
-            return self._first_stamp
-        if all(self._last_stamp[role] is not None for role in INDEX_ROLES):
-            return stamp
-        limit = self._first_stamp + round(self.settings.duration * 1e9)
-        return limit if stamp >= limit else None
 
     def _on_housekeeping(self):
         if 'state' not in self._recorded:
@@ -333,27 +262,18 @@ class EvaluatorNode(Node):
         self._check_end()
 
     def _check_end(self):
-        if self._ending_since is None or self._finished:
+        if self._finished:
             return
-        # Lockstep: a stream with no message yet is waited for too (its messages may only
-        # be behind, never legitimately absent).
-        last = self._last_stamp
-        waiting = [role for role in ('pressure_1', 'pressure_2', 'command')
-                   if (last[role] is None and self._sim_time)
-                   or (last[role] is not None and last[role] < self._end_stamp)]
-        if not waiting:
-            self._finish('duration reached')
-        elif time.monotonic() - self._ending_since > self.settings.end_timeout:
-            late = (f'{", ".join(waiting)} did not reach the end of the trial '
-                    f'within {self.settings.end_timeout:g} s')
-            if self._sim_time:
-                # Lockstep: a wall-clock limit may stop the trial, never shorten it.
-                self.get_logger().error(f'{late} (lockstep): the trial is incomplete')
-                self.exit_code = 1
-                self._finish('incomplete: end_timeout')
-                return
-            self.get_logger().warn(late)
-            self._finish('duration reached')
+        verdict = self._end.verdict(self._last_stamp, self.settings.end_timeout,
+                                    self._sim_time, time.monotonic())
+        if verdict is None:
+            return
+        if verdict.incomplete:
+            self.get_logger().error(f'{verdict.late} (lockstep): the trial is incomplete')
+            self.exit_code = 1
+        elif verdict.late:
+            self.get_logger().warn(verdict.late)
+        self._finish(verdict.reason)
 
     def _finish(self, reason):
         """Stop recording and leave spin; shutdown() writes the report and closes."""
@@ -371,9 +291,8 @@ class EvaluatorNode(Node):
     # -- metrics ---------------------------------------------------------------------
     def evaluate(self):
         self._decode_pending()
-        return trial.evaluate(self.builder.trial(), self.settings.axis.conductance_max,
-                              self.settings.axis.voltage_max, self.settings.steady_state_after,
-                              buffer=self.builder.buffer)
+        return trial.evaluate(self.builder.trial(), self.settings.axis.valve,
+                              self.settings.steady_state_after, buffer=self.builder.buffer)
 
     def _on_metrics_timer(self):
         now = time.monotonic()
@@ -391,48 +310,26 @@ class EvaluatorNode(Node):
         self._publish_metrics(evaluation.metrics, self.completeness(evaluation))
 
     def _publish_metrics(self, m, complete=None, final=False):
-        """/diagnostics status of the trial so far: ERROR, with the reason, while a contract
-        topic is missing (trial.completeness), and I(e,u) then not given."""
+        """/diagnostics status of the trial so far: every metric (:meth:`metric_values`);
+        ERROR, with the reason, while a contract topic is missing (trial.completeness), and
+        I(e,u) then not given."""
         if not self.context.ok():
             return
-        missing = complete.missing if complete is not None else []
-        values = {'I(e,u)': None if missing else m.I_eu, 'rms_error_m': m.rms_error_m,
-                  'max_abs_error_m': m.max_abs_error_m,
-                  'steady_max_abs_error_m': m.steady_max_abs_error_m,
-                  'rms_voltage_v': m.rms_voltage_v, 'samples': m.samples,
-                  'duration_s': m.duration_s, 'unmatched_command': m.unmatched_command,
-                  'uncovered_reference': m.uncovered_reference,
-                  'non_finite_position': m.non_finite_position,
-                  'recorded_messages': self.recorder.message_count,
-                  'undecodable_messages': self.undecodable, 'bag': str(self.recorder.directory)}
-        values.update({f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())})
-        values['missing_topics'] = ', '.join(missing)
-        lost = self.lost_messages()
-        values['lost_messages'] = sum(lost.values())
-        values['recorder_lag_s'] = self._max_lag_ns * 1e-9
-        warnings = (list(complete.warnings) if complete is not None else []) + self.loss_warnings()
-        if warnings:
-            values['warnings'] = '; '.join(warnings)
-        problems = m.non_finite_position or m.non_finite_voltage or self.undecodable
-        if missing:
-            level = diagnostics.ERROR
-            message = ('missing ' + ', '.join(self._topics[role] for role in missing)
-                       + ': no index')
-        elif lost:
-            level = diagnostics.ERROR
-            message = 'messages lost: ' + ', '.join(f'{t} {n}' for t, n in lost.items())
-        elif self._max_lag_ns * 1e-9 > LAG_WARN_S:
-            level, message = diagnostics.WARN, 'the recorder is falling behind'
-        elif problems:
-            level, message = diagnostics.WARN, 'NaN/inf or undecodable samples'
-        else:
-            level, message = diagnostics.OK, 'finished' if final else 'recording'
+        level, message, values = evaluator_report.status(
+            m, complete, recorder=self.recorder, topics=self._topics,
+            lost=self.lost_messages(), max_lag_ns=self._order.max_lag_ns,
+            undecodable=self.undecodable, warnings=self.loss_warnings(), final=final)
         try:
             self.diag_pub.publish(diagnostics.array(
                 self.get_clock().now().to_msg(),
                 diagnostics.status(f'{self.get_name()}: metrics', level, message, values)))
         except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
             pass
+
+    def metric_values(self, m, missing=()) -> dict:
+        """{name: value} of every metric (metrics.METRICS) for /diagnostics: a figure that
+        is not available reads ``n/a: <reason>``; I_eu is n/a while a topic is missing."""
+        return evaluator_report.metric_values(m, missing, self._topics)
 
     def completeness(self, evaluation):
         """The contract topics the trial lacks (:func:`pneumatic_eval.trial.completeness`)."""
@@ -442,26 +339,12 @@ class EvaluatorNode(Node):
         """The final report: metrics, counts and settings (written as report.json).
 
         A trial missing a contract topic gets ``I_eu`` null: no index over it."""
-        complete = self.completeness(evaluation)
-        metrics = evaluation.metrics.as_dict()
-        if complete.missing:
-            metrics['I_eu'] = None
-        return {
-            'bag': str(self.recorder.directory),
-            'end_reason': self.end_reason,
-            'missing_topics': complete.missing,
-            'warnings': complete.warnings + self.loss_warnings(timing=True),
-            'lost_messages': self.lost_messages(),
-            'recorder_lag_s': self._max_lag_ns * 1e-9,
-            'metrics': metrics,
-            'recorded_messages': self.recorder.counts(),
-            'duplicate_samples': evaluation.duplicate_samples,
-            'undecodable_messages': self.undecodable,
-            'rejected_references': self.builder.rejected_references,
-            'conductance_max': self.settings.axis.conductance_max,
-            'voltage_max': self.settings.axis.voltage_max,
-            'topics': self._topics,
-        }
+        return evaluator_report.report(
+            evaluation, self.completeness(evaluation), recorder=self.recorder,
+            end_reason=self.end_reason, warnings=self.loss_warnings(timing=True),
+            lost=self.lost_messages(), max_lag_ns=self._order.max_lag_ns,
+            undecodable=self.undecodable, rejected_references=self.builder.rejected_references,
+            axis=self.settings.axis, topics=self._topics)
 
     def shutdown(self):
         """Take what is still waiting, write report.json and close the bag (called once
@@ -474,7 +357,7 @@ class EvaluatorNode(Node):
             try:
                 self._take(final=True)
             except Exception as exc:  # noqa: BLE001 - anything: the bag must still close
-                self._say('error', f'the last take failed ({exc!r}): {len(self._held)} '
+                self._say('error', f'the last take failed ({exc!r}): {len(self._order.held)} '
                                    'messages received at the end are not in the bag')
             self._finished = True
             for sub in self._recorded.values():
@@ -482,15 +365,8 @@ class EvaluatorNode(Node):
             evaluation = self.evaluate()
             complete = self.completeness(evaluation)
             self._publish_metrics(evaluation.metrics, complete, final=True)
-            path = self.recorder.directory / REPORT_NAME
-            text = json.dumps(finite(self.report(evaluation)), indent=2) + '\n'
-            path.with_suffix('.tmp').write_text(text)
-            path.with_suffix('.tmp').replace(path)
-            m = evaluation.metrics
-            index = 'not reported' if complete.missing else f'{m.I_eu:.6g}'
-            summary = (f'{self.recorder.message_count} messages in {self.recorder.directory}; '
-                       f'I(e,u) = {index}, RMS error {m.rms_error_m * 1e3:.4g} mm, '
-                       f'max |e| {m.max_abs_error_m * 1e3:.4g} mm over {m.samples} samples')
+            evaluator_report.write_report(self.recorder.directory, self.report(evaluation))
+            summary = evaluator_report.summary(self.recorder, evaluation.metrics, complete)
             for warning in complete.warnings:
                 self._say('error' if complete.missing else 'warn', warning)
             for warning in self.loss_warnings(timing=True):

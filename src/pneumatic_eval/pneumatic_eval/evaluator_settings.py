@@ -1,16 +1,44 @@
 """The evaluator's parameters (config/nodes.yaml ``evaluator_node``, config/axis.yaml),
-validated, and its default output directory. ROS-free."""
+described once (:data:`SCHEMA`) and validated, and its default output directory. ROS-free."""
 import datetime
 from dataclasses import dataclass
 from pathlib import Path
 
-from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import ConfigError, check_durations, require
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
+from pneumatic_common.realtime import NODE_SCHEMA
+from pneumatic_plant.model import AXIS_SCHEMA, AxisParameters
 
 from .mcap_recorder import COMPRESSIONS
 
 #: s: the longest take_period accepted (a tenth of what the histories hold at 1 kHz).
 MAX_TAKE_PERIOD = 1.0
+
+#: evaluator_node's own parameters (config/nodes.yaml ``evaluator_node``), then every node's,
+#: then the axis (:data:`pneumatic_plant.model.AXIS_SCHEMA`; the node keeps valve.* read-only).
+SCHEMA = Schema(
+    Param('output', 'string', 'bag directory; "" = runs/<date>_<time> under the current '
+          'directory', read_only=True),
+    Param('duration', 'double', 'sample time (state stamps) to record; 0 = until stopped',
+          's', gt_eq=0.0, read_only=True),
+    Param('compression', 'string', 'MCAP chunk compression', one_of=COMPRESSIONS,
+          read_only=True),
+    Param('chunk_size', 'int', 'uncompressed messages per MCAP chunk', 'bytes', gt=0,
+          read_only=True),
+    Param('take_period', 'double', 'wall-clock time between takes of the messages waiting '
+          'in the recorded topics\' histories; below end_timeout', 's', gt=0.0,
+          lt_eq=MAX_TAKE_PERIOD, read_only=True),
+    Param('metrics_period', 'double', 'wall-clock time between published metrics, at least',
+          's', gt=0.0, finite=True),
+    Param('metrics_cpu_share', 'double', 'largest share of a core that evaluating the trial '
+          'so far may take', gt=0.0, lt_eq=1.0),
+    Param('steady_state_after', 'double', 'time from the first sample after which max |e| '
+          'counts as steady state (recorded in the bag)', 's', gt_eq=0.0, read_only=True),
+    Param('end_timeout', 'double', 'wall-clock time to wait, once duration is reached, for '
+          'the other streams to catch up', 's', gt=0.0, finite=True),
+) + NODE_SCHEMA
+EVALUATOR_PARAMETERS = tuple(n for n in SCHEMA.names() if n not in NODE_SCHEMA)
+SCHEMA = SCHEMA + AXIS_SCHEMA
 
 @dataclass(frozen=True)
 class EvaluatorSettings:
@@ -29,38 +57,12 @@ class EvaluatorSettings:
 
     @classmethod
     def from_parameters(cls, values):
-        settings = cls(axis=AxisParameters.from_parameters(values),
-                       output=require(values, 'output', str),
-                       duration=require(values, 'duration'),
-                       compression=require(values, 'compression', str),
-                       chunk_size=require(values, 'chunk_size', int),
-                       take_period=require(values, 'take_period'),
-                       metrics_period=require(values, 'metrics_period'),
-                       metrics_cpu_share=require(values, 'metrics_cpu_share'),
-                       steady_state_after=require(values, 'steady_state_after'),
-                       end_timeout=require(values, 'end_timeout'))
-        settings.validate()
+        checked = SCHEMA.validate(values, EVALUATOR_PARAMETERS)
+        settings = cls(axis=AxisParameters.from_parameters(values), **checked)
+        if settings.take_period >= settings.end_timeout:
+            raise ConfigError(f'parameter "take_period" = {settings.take_period!r}: must be '
+                              f'below end_timeout ({settings.end_timeout!r} s)')
         return settings
-
-    def validate(self):
-        if self.compression not in COMPRESSIONS:
-            raise ConfigError(f'parameter "compression" = {self.compression!r}: must be one of '
-                              + ', '.join(COMPRESSIONS))
-        if self.chunk_size <= 0:
-            raise ConfigError(f'parameter "chunk_size" = {self.chunk_size!r}: must be > 0 bytes')
-        if not self.duration >= 0.0:
-            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        check_durations(self, ('take_period', 'metrics_period', 'end_timeout'))
-        if self.take_period > MAX_TAKE_PERIOD or self.take_period >= self.end_timeout:
-            raise ConfigError(f'parameter "take_period" = {self.take_period!r}: must be at most '
-                              f'{MAX_TAKE_PERIOD:g} s (the histories hold 10 s at 1 kHz) and '
-                              f'below end_timeout ({self.end_timeout!r} s)')
-        if not 0.0 < self.metrics_cpu_share <= 1.0:
-            raise ConfigError(f'parameter "metrics_cpu_share" = {self.metrics_cpu_share!r}: '
-                              'must be in (0, 1]')
-        if not self.steady_state_after >= 0.0:
-            raise ConfigError(f'parameter "steady_state_after" = {self.steady_state_after!r}: '
-                              'must be >= 0 s')
 
 
 def default_output():

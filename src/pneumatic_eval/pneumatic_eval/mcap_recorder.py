@@ -13,7 +13,9 @@ rosbag2_storage_mcap writes it:
 * Messages: the serialized bytes exactly as received; log_time = receive time,
   publish_time = the sender's header stamp (the receive time for messages without one).
 * Chunks of about ``chunk_size`` uncompressed bytes, zstd or lz4 compressed, each followed
-  by its Message Index records; at :meth:`BagRecorder.close` a Metadata record ``rosbag2``
+  by its Message Index records; right after the header, when given, the Metadata record
+  of the recording parameters (:data:`pneumatic_eval.bag_metadata.RECORD_NAME`); at
+  :meth:`BagRecorder.close` a Metadata record ``rosbag2``
   (the bag information, as rosbag2 stores it), then the summary: schemas, channels,
   statistics, chunk and metadata indexes, summary offsets, footer.
 
@@ -24,14 +26,21 @@ chunk and its indexes (or a partial record after it): readers that scan
 (``pneumatic_eval.bag_reader``, ``mcap``'s non-seeking reader, ``ros2 bag reindex``) recover
 everything up to there. metadata.yaml is written at close, as rosbag2 does.
 """
+from __future__ import annotations
+
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from . import msgdefs
+from . import bag_metadata, msgdefs
 from .mcap_writer import McapWriter
+
+if TYPE_CHECKING:
+    import rclpy.qos
 
 #: The rosbag2 metadata format this module writes (Jazzy).
 METADATA_VERSION = 9
@@ -62,7 +71,7 @@ class QosProfile:
     avoid_ros_namespace_conventions: bool = False
 
     @classmethod
-    def from_rclpy(cls, qos):
+    def from_rclpy(cls, qos: rclpy.qos.QoSProfile) -> QosProfile:
         """From an rclpy QoSProfile, as the middleware reports a publisher's offer: an unset
         (zero) duration is infinite and the system-default liveliness is automatic."""
         def duration(d):
@@ -78,7 +87,7 @@ class QosProfile:
                    liveliness_lease_duration=duration(qos.liveliness_lease_duration),
                    avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
 
-    def to_yaml_dict(self):
+    def to_yaml_dict(self) -> dict[str, Any]:
         """The mapping rosbag2 (metadata version 9) writes for one profile."""
         def duration(d):
             return {'sec': int(d[0]), 'nsec': int(d[1])}
@@ -98,11 +107,11 @@ class _IndentedDumper(yaml.SafeDumper):
         return super().increase_indent(flow, False)
 
 
-def dump_yaml(data):
+def dump_yaml(data: Any) -> str:
     return yaml.dump(data, Dumper=_IndentedDumper, sort_keys=False, default_flow_style=False)
 
 
-def serialize_qos_profiles(profiles):
+def serialize_qos_profiles(profiles: Iterable[QosProfile]) -> str:
     """``offered_qos_profiles`` channel metadata: the YAML list rosbag2 writes there."""
     return dump_yaml([p.to_yaml_dict() for p in profiles])
 
@@ -145,13 +154,18 @@ class BagRecorder:
     :param compression: 'zstd', 'lz4' or 'none' (chunk compression).
     :param chunk_size: uncompressed bytes of messages after which a chunk is written.
     :param custom_data: {str: str} stored in metadata.yaml's ``custom_data``.
+    :param parameters: {str: str}, the recording parameters (the valve's, ...): written at
+        once as the MCAP Metadata record ``bag_metadata.RECORD_NAME`` after the header (a
+        killed recorder keeps it) and added to ``custom_data``.
     :param chunk_duration_ns: log time after which a smaller chunk is written too (None:
         by size only); what a killed recorder loses is at most one chunk.
     :raises RecorderError: when the directory cannot be created or is not empty.
     """
 
-    def __init__(self, directory, compression='zstd', chunk_size=1 << 20, custom_data=None,
-                 chunk_duration_ns=None):
+    def __init__(self, directory: str | os.PathLike, compression: str = 'zstd',
+                 chunk_size: int = 1 << 20, custom_data: dict[str, str] | None = None,
+                 chunk_duration_ns: int | None = None,
+                 parameters: dict[str, str] | None = None) -> None:
         if compression not in COMPRESSIONS:
             raise RecorderError(f'compression "{compression}" is not one of '
                                 f'{", ".join(COMPRESSIONS)}')
@@ -172,6 +186,10 @@ class BagRecorder:
         self._writer = McapWriter(self._file, compression=COMPRESSIONS[compression],
                                   chunk_size=int(chunk_size), chunk_duration=chunk_duration_ns)
         self._writer.start(profile='ros2', library=LIBRARY)
+        if parameters:
+            parameters = {str(k): str(v) for k, v in parameters.items()}
+            self._writer.add_metadata(bag_metadata.RECORD_NAME, parameters)
+            self.custom_data.update(parameters)
         self._schemas = {}
         self._topics = {}
         self._by_channel = {}
@@ -186,7 +204,8 @@ class BagRecorder:
     def __exit__(self, *exc):
         self.close()
 
-    def add_topic(self, topic, type_name, offered_qos=(QosProfile(),)):
+    def add_topic(self, topic: str, type_name: str,
+                  offered_qos: Sequence[QosProfile] = (QosProfile(),)) -> int:
         """Register ``topic`` of ``type_name`` ('pkg/msg/Type'); returns its channel id.
 
         :param offered_qos: the publishers' QoS profiles (:class:`QosProfile`).
@@ -215,7 +234,8 @@ class BagRecorder:
         self._by_channel[channel_id] = info
         return channel_id
 
-    def write(self, channel_id, data, log_time_ns, publish_time_ns=None):
+    def write(self, channel_id: int, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
         """Append one message's serialized bytes, unchanged.
 
         :param log_time_ns: receive time (ns).
@@ -234,11 +254,11 @@ class BagRecorder:
         if self.end_time_ns is None or log_time_ns > self.end_time_ns:
             self.end_time_ns = log_time_ns
 
-    def counts(self):
+    def counts(self) -> dict[str, int]:
         """{topic: messages written so far}."""
         return {t.name: t.message_count for t in self._topics.values()}
 
-    def bag_information(self):
+    def bag_information(self) -> dict[str, Any]:
         """rosbag2's BagMetadata (version 9) as a mapping, for metadata.yaml."""
         start = self.start_time_ns or 0
         duration = (self.end_time_ns - start) if self.end_time_ns is not None else 0
@@ -267,7 +287,7 @@ class BagRecorder:
             'ros_distro': os.environ.get('ROS_DISTRO', 'jazzy'),
         }
 
-    def close(self):
+    def close(self) -> None:
         """Write the last chunk, the summary and metadata.yaml. Safe to call twice."""
         if self.closed:
             return

@@ -15,6 +15,7 @@ output whole, so a file cut short holds every chunk written before the cut.
 """
 import struct
 import zlib
+from typing import BinaryIO
 
 MAGIC = b'\x89MCAP0\r\n'
 
@@ -66,7 +67,8 @@ class McapWriter:
         if smaller (None: size only). It bounds what a killed writer loses in time.
     """
 
-    def __init__(self, stream, compression='zstd', chunk_size=1 << 20, chunk_duration=None):
+    def __init__(self, stream: BinaryIO, compression: str = 'zstd', chunk_size: int = 1 << 20,
+                 chunk_duration: int | None = None) -> None:
         self._stream = stream
         self._compression = compression
         self._compress = _compressor(compression)
@@ -90,11 +92,11 @@ class McapWriter:
         self._offset += len(data)
 
     # -- records ---------------------------------------------------------------------
-    def start(self, profile, library):
+    def start(self, profile: str, library: str) -> None:
         """Magic and the Header record."""
         self._write(MAGIC + _record(OP_HEADER, _string(profile) + _string(library)))
 
-    def register_schema(self, name, encoding, data):
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """A Schema record (in the open chunk); returns its id (from 1)."""
         schema_id = len(self._schemas) + 1
         record = _record(OP_SCHEMA, struct.pack('<H', schema_id) + _string(name)
@@ -103,7 +105,8 @@ class McapWriter:
         self._chunk += record
         return schema_id
 
-    def register_channel(self, topic, message_encoding, schema_id, metadata):
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str]) -> int:
         """A Channel record (in the open chunk); returns its id (from 1)."""
         channel_id = len(self._channels) + 1
         record = _record(OP_CHANNEL, struct.pack('<HH', channel_id, schema_id) + _string(topic)
@@ -113,7 +116,8 @@ class McapWriter:
         self._chunk += record
         return channel_id
 
-    def add_message(self, channel_id, log_time, data, publish_time, sequence=0):
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
         """A Message record in the open chunk; the chunk is written out once full."""
         offset = len(self._chunk)
         self._chunk += _MESSAGE_HEAD.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence,
@@ -134,7 +138,7 @@ class McapWriter:
                 and self._chunk_end - self._chunk_start >= self._chunk_duration):
             self.flush_chunk()
 
-    def flush_chunk(self):
+    def flush_chunk(self) -> None:
         """Write the open chunk (if it holds messages) and its Message Index records."""
         if not self._chunk_indexes:
             return
@@ -168,7 +172,7 @@ class McapWriter:
         self._chunk_indexes = {}
         self._chunk_start = self._chunk_end = None
 
-    def add_metadata(self, name, data):
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record ({str: str}), after the open chunk."""
         self.flush_chunk()
         record = _record(OP_METADATA, _string(name) + _string_map(data))
@@ -176,7 +180,7 @@ class McapWriter:
             '<QQ', self._offset, len(record)) + _string(name)))
         self._write(record)
 
-    def finish(self):
+    def finish(self) -> None:
         """Last chunk, Data End, the summary, Footer and the closing magic."""
         if self.finished:
             return

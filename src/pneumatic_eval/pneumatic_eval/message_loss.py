@@ -2,7 +2,7 @@
 
 Every DDS writer numbers its samples 1, 2, 3, ... and the middleware hands each taken message
 over with that ``publication_sequence_number``. A reliable reader that fell further behind
-than the writer's history (interfaces.SAMPLE_HISTORY_DEPTH) is told by the writer that the
+than the writer's history (contract.SAMPLE_HISTORY_DEPTH) is told by the writer that the
 oldest samples are gone and skips them; a reader whose own history overflowed drops them:
 either way the numbers the recorder sees jump. :class:`SequenceGaps` counts those jumps, so a
 recorder knows exactly how many messages of a topic were published and never reached it.

@@ -18,3 +18,15 @@ REPORTED = {
 }
 
 TRIAL = 'sine 1 Hz, amplitude 0.15 m, bias 0.25 m; piston at rest at 0.25 m'
+
+#: The figures of :data:`REPORTED` every comparison table shows.
+FIGURES = ('I_eu', 'max_error_m')
+
+
+def reported(law: str) -> dict:
+    """The paper's figures for ``law`` (:data:`REPORTED`); for a law the paper does not
+    treat, each of :data:`FIGURES` None with its reason under ``unavailable``."""
+    if law in REPORTED:
+        return REPORTED[law]
+    reason = f'the paper reports no figure for the law "{law}" (only {", ".join(REPORTED)})'
+    return {**{key: None for key in FIGURES}, 'unavailable': {key: reason for key in FIGURES}}

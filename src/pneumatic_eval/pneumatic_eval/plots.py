@@ -43,8 +43,13 @@ def _save(fig, path):
     return path
 
 
-def trial_figures(evaluation, params, directory, title):
-    """Write the five figures of one trial into ``directory``; returns their paths."""
+def trial_figures(evaluation, params, directory, title, valve=None):
+    """Write the five figures of one trial into ``directory``; returns their paths.
+
+    :param params: AxisParameters, for the model's mass flows.
+    :param valve: the Valve the trial was evaluated with (default: ``params.valve``).
+    """
+    valve = valve or params.valve
     directory.mkdir(parents=True, exist_ok=True)
     every = _every(evaluation.t_s.size)
     t = evaluation.t_s[every]
@@ -74,9 +79,7 @@ def trial_figures(evaluation, params, directory, title):
     ax.plot(t, evaluation.conductance[every], lw=0.8)
     ax.set_ylabel('u [m$^3$/(s Pa)]')
     ax.set_xlabel('t [s]')
-    volts = ax.secondary_yaxis('right', functions=(
-        lambda c: c * params.voltage_max / params.conductance_max,
-        lambda v: v * params.conductance_max / params.voltage_max))
+    volts = ax.secondary_yaxis('right', functions=(valve.voltage, valve.conductance))
     volts.set_ylabel('valve voltage [V]')
     ax.set_title(f'{title}: control signal')
     paths.append(_save(fig, directory / 'control.png'))

@@ -1,11 +1,11 @@
 """A raw subscription that no executor serves: its messages wait until the node takes them.
 
 For a recorder, which needs every message but not the moment it arrives. Messages wait in
-the subscription's history (its QoS depth: interfaces.SAMPLE_HISTORY_DEPTH, 10 s at 1 kHz)
+the subscription's history (its QoS depth: contract.SAMPLE_HISTORY_DEPTH, 10 s at 1 kHz)
 until :meth:`PolledSubscription.take` takes them all, in order, each with the time the
-middleware received it. Taken this way a message costs ~17 us of CPU here, against ~41 us
-through an EventsExecutor callback (3 topics at 1 kHz from another process;
-docs/performance.md), and the process wakes once per take instead of once per message.
+middleware received it. Taken this way a message costs less than half the CPU of an
+EventsExecutor callback (docs/performance.md), and the process wakes once per take instead
+of once per message.
 
 It is the node's own subscription (listed in the graph under the node, with the node's
 remappings and namespace), with rclpy's default QoS event handlers (a publisher that
@@ -14,7 +14,10 @@ does not see, so it is made through rclpy's implementation layer
 (``rclpy.impl.implementation_singleton``, which rclpy's own EventsExecutor module uses),
 the way :meth:`rclpy.node.Node.create_subscription` makes its handle.
 """
+from __future__ import annotations
+
 import time
+from typing import TYPE_CHECKING, Any
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -22,12 +25,16 @@ from rclpy.type_support import check_is_valid_msg_type
 
 from .message_loss import SequenceGaps
 
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+
 
 class PolledSubscription:
     """Subscription of ``node`` to ``topic`` (``msg_type``, ``qos``: an rclpy QoSProfile),
     taken as serialized bytes."""
 
-    def __init__(self, node, msg_type, topic, qos):
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
         check_is_valid_msg_type(msg_type)      # loads the type support
         with node.handle:
             self._handle = _rclpy.Subscription(node.handle, msg_type, topic,
@@ -47,7 +54,7 @@ class PolledSubscription:
         for handler in self._event_handlers:
             node.add_waitable(handler)
 
-    def take(self, into, tag=None):
+    def take(self, into: list[tuple[int, Any, bytes]], tag: Any = None) -> int:
         """Append every message waiting to the list ``into``, oldest first, as
         (receive time in ns, ``tag``, bytes); returns how many.
 
@@ -87,7 +94,7 @@ class PolledSubscription:
         with self._handle:
             return self._handle.get_publisher_count()
 
-    def destroy(self):
+    def destroy(self) -> None:
         for handler in self._event_handlers:
             self._node.remove_waitable(handler)
             handler.destroy()

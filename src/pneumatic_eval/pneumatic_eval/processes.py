@@ -7,7 +7,7 @@ stopped together, SIGINT first and SIGKILL after a grace period, whatever happen
 process gets SIGTERM when the process that started it dies, however it dies (kill -9
 included: Linux's parent-death signal), so no node outlives ``compare`` or ``bench``: its
 environment names the starter (``PNEUMATIC_PARENT_PID``) and the node arms the signal
-itself (:func:`pneumatic_plant.stop_signals.arm_parent_death`, from ``take_over``), so
+itself (:func:`pneumatic_common.stop_signals.arm_parent_death`, from ``take_over``), so
 no code runs in the child between fork and exec. The signal comes when the *thread* that
 started the node ends: start nodes from a thread that outlives them (the main thread).
 """
@@ -15,12 +15,13 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE
+from pneumatic_common.stop_signals import PARENT_PID_VARIABLE
 
 
-def executable(package, name):
+def executable(package: str, name: str) -> str:
     """Path of ``<prefix>/lib/<package>/<name>`` for the first prefix on AMENT_PREFIX_PATH
     that has ``package`` in its ament index."""
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
@@ -33,7 +34,8 @@ def executable(package, name):
     raise FileNotFoundError(f'package {package} is not installed (run make setup)')
 
 
-def ros_environment(domain=None, base=None):
+def ros_environment(domain: int | None = None,
+                    base: Mapping[str, str] | None = None) -> dict[str, str]:
     """A copy of the environment with DDS discovery on localhost and, if given, the domain."""
     env = dict(os.environ if base is None else base)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -53,7 +55,8 @@ class NodeProcess:
     :param log_path: file for the process's output.
     """
 
-    def __init__(self, command, env, log_path):
+    def __init__(self, command: list[str], env: dict[str, str] | None,
+                 log_path: str | os.PathLike) -> None:
         self.command = list(command)
         self.name = Path(self.command[0]).name
         self.log_path = Path(log_path)
@@ -66,17 +69,17 @@ class NodeProcess:
                                         start_new_session=True)
 
     @property
-    def pid(self):
+    def pid(self) -> int:
         return self.process.pid
 
-    def poll(self):
+    def poll(self) -> int | None:
         return self.process.poll()
 
-    def wait(self, timeout):
+    def wait(self, timeout: float) -> int:
         """Exit code, waiting up to ``timeout`` s (raises subprocess.TimeoutExpired)."""
         return self.process.wait(timeout)
 
-    def stop(self, sig=signal.SIGINT, timeout=10.0):
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         """Send ``sig`` and wait; SIGKILL after ``timeout`` s. Returns the exit code."""
         if self.process.poll() is None:
             try:
@@ -89,7 +92,7 @@ class NodeProcess:
             self._log.close()
         return self.process.returncode
 
-    def output(self):
+    def output(self) -> str:
         """Everything the process printed so far."""
         if not self._log.closed:
             self._log.flush()
@@ -103,19 +106,20 @@ class ProcessGroup:
     process still running, last started first.
     """
 
-    def __init__(self, env, log_dir):
+    def __init__(self, env: dict[str, str] | None, log_dir: str | os.PathLike) -> None:
         self.env = env
         self.log_dir = Path(log_dir)
         self.processes = []
 
-    def start(self, package, name, *args, log_name=None):
+    def start(self, package: str, name: str, *args: str,
+              log_name: str | None = None) -> NodeProcess:
         """Start ``package``'s executable ``name`` with ``args``; returns the NodeProcess."""
         log = self.log_dir / f'{log_name or name}.log'
         process = NodeProcess([executable(package, name), *args], self.env, log)
         self.processes.append(process)
         return process
 
-    def stop_all(self, timeout=10.0):
+    def stop_all(self, timeout: float = 10.0) -> None:
         for process in reversed(self.processes):
             process.stop(timeout=timeout)
 
@@ -127,7 +131,8 @@ class ProcessGroup:
         return False
 
 
-def wait_any(processes, timeout, poll_period=0.05):
+def wait_any(processes: Iterable[NodeProcess], timeout: float,
+             poll_period: float = 0.05) -> NodeProcess | None:
     """Wait until one of ``processes`` exits; returns it, or None after ``timeout`` s.
 
     (A child's exit is not an event Python can select on portably; polling its status is the

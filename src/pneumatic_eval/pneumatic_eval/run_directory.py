@@ -78,7 +78,7 @@ class Replacements:
     :param directory: the output directory (claimed).
     """
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: Path) -> None:
         self.directory = Path(directory)
         self._started = []
 

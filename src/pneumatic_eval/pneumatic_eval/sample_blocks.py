@@ -1,12 +1,12 @@
 """Received sample messages decoded in blocks into a :class:`pneumatic_eval.trial.TrialBuilder`
 (ROS-free): the recorder keeps each stream's serialized messages and their log times, then
-decodes them per stream with the vectorized decoders of :mod:`pneumatic_plant.cdr`.
+decodes them per stream with the vectorized decoders of :mod:`pneumatic_common.cdr_batch`.
 """
 from typing import Sequence
 
 import numpy as np
 
-from pneumatic_plant import cdr, interfaces
+from pneumatic_common import cdr, cdr_batch, contract
 
 from . import trial
 
@@ -16,7 +16,7 @@ def add_block(builder: trial.TrialBuilder, role: str, datas: Sequence[bytes],
     """Decode the serialized messages ``datas`` of stream ``role`` (log times ``logs_ns``,
     ns) into ``builder``; returns how many did not decode (each is skipped).
 
-    :param layouts: the cache of JointTrajectory layouts (cdr.joint_trajectory_arrays).
+    :param layouts: the cache of JointTrajectory layouts (cdr_batch.joint_trajectory_arrays).
     """
     buf = np.frombuffer(b''.join(datas), dtype=np.uint8)
     lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
@@ -38,19 +38,19 @@ def add_block(builder: trial.TrialBuilder, role: str, datas: Sequence[bytes],
 
 def _add(builder, role, buf, offsets, lengths, logs, layouts):
     if role == 'reference':
-        messages = cdr.joint_trajectory_arrays(buf, offsets, lengths, layouts)
+        messages = cdr_batch.joint_trajectory_arrays(buf, offsets, lengths, layouts)
         for log_ns, msg in zip(logs.tolist(), messages):
-            if interfaces.JOINT_NAME in msg.joint_names:
+            if contract.JOINT_NAME in msg.joint_names:
                 builder.add_reference(trial.ReferenceSegment(
-                    log_ns, *msg.joint(interfaces.JOINT_NAME)))
+                    log_ns, *msg.joint(contract.JOINT_NAME)))
         return
     if role in ('pressure_1', 'pressure_2'):
-        decoded = cdr.fluid_pressure_arrays(buf, offsets, lengths)
+        decoded = cdr_batch.fluid_pressure_arrays(buf, offsets, lengths)
         values = decoded.fluid_pressure
     elif role == 'state':
-        decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.JOINT_NAME)
+        decoded = cdr_batch.joint_state_arrays(buf, offsets, lengths, contract.JOINT_NAME)
         values = decoded.position
     else:
-        decoded = cdr.joint_state_arrays(buf, offsets, lengths, interfaces.VALVE_NAME)
+        decoded = cdr_batch.joint_state_arrays(buf, offsets, lengths, contract.VALVE_NAME)
         values = decoded.effort
     builder.add(role, logs, decoded.stamp_ns, values)

@@ -10,11 +10,14 @@ points every 50 ms, state and pressures at ``rate_hz`` with y = y_d - 1 mm sin(2
 command of 2 V cos(2 pi t) answering each sample, and ``/clock`` before each sample.
 """
 import math
+import os
 import struct
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from pneumatic_plant import cdr, interfaces
+from pneumatic_common import cdr, contract
 
 from .mcap_recorder import BagRecorder, QosProfile
 
@@ -25,22 +28,22 @@ REFERENCE_PERIOD_NS, REFERENCE_POINTS, POINT_SPACING_NS = 50_000_000, 200, 1_000
 _STAMP, _F64 = struct.Struct('<iI'), struct.Struct('<d')
 
 
-def desired(t):
+def desired(t: ArrayLike) -> tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike]:
     """(y, dy, ddy, dddy) of the synthetic reference at t (s; float or array)."""
     w = 2.0 * math.pi * FREQUENCY
     return (BIAS + AMPLITUDE * np.sin(w * t), AMPLITUDE * w * np.cos(w * t),
             -AMPLITUDE * w * w * np.sin(w * t), -AMPLITUDE * w ** 3 * np.cos(w * t))
 
 
-def position(t):
+def position(t: ArrayLike) -> ArrayLike:
     return desired(t)[0] - ERROR_AMPLITUDE * np.sin(2.0 * math.pi * FREQUENCY * t)
 
 
-def voltage(t):
+def voltage(t: ArrayLike) -> ArrayLike:
     return VOLTAGE_AMPLITUDE * np.cos(2.0 * math.pi * FREQUENCY * t)
 
 
-def pressures(t):
+def pressures(t: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
     return 3.5e5 + 1e5 * np.sin(2.0 * math.pi * t), 3.5e5 - 1e5 * np.sin(2.0 * math.pi * t)
 
 
@@ -50,10 +53,10 @@ class Template:
     :param msg: a message whose float fields to rewrite hold distinct marker values.
     :param markers: {name: [marker values]}; each marker must occur once in the bytes.
     :param type_name: the message type; the bytes are cut to the size a subscriber
-        receives (:func:`pneumatic_plant.cdr.message_size`).
+        receives (:func:`pneumatic_common.cdr.message_size`).
     """
 
-    def __init__(self, msg, markers, type_name):
+    def __init__(self, msg: Any, markers: dict[str, list[float]], type_name: str) -> None:
         from rclpy.serialization import serialize_message
         data = serialize_message(msg)
         self.data = bytearray(data[:cdr.message_size(data, type_name)])
@@ -69,7 +72,7 @@ class Template:
             self.offsets[name] = np.array(found, dtype=np.int64)
         self._bytes = np.arange(8, dtype=np.int64)
 
-    def fill(self, stamp_ns, **values):
+    def fill(self, stamp_ns: int, **values: ArrayLike) -> bytes:
         """Bytes with header.stamp = ``stamp_ns`` and the named fields set."""
         out = bytearray(self.data)
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -91,11 +94,11 @@ def _templates():
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from builtin_interfaces.msg import Duration
 
-    state = JointState(name=[interfaces.JOINT_NAME], position=[1.0e-300],
+    state = JointState(name=[contract.JOINT_NAME], position=[1.0e-300],
                        velocity=[2.0e-300], effort=[3.0e-300])
     pressure = FluidPressure(fluid_pressure=4.0e-300, variance=0.0)
-    command = JointState(name=[interfaces.VALVE_NAME], effort=[5.0e-300])
-    trajectory = JointTrajectory(joint_names=[interfaces.JOINT_NAME])
+    command = JointState(name=[contract.VALVE_NAME], effort=[5.0e-300])
+    trajectory = JointTrajectory(joint_names=[contract.JOINT_NAME])
     markers = {f: [] for f in ('y', 'dy', 'ddy', 'dddy')}
     for k in range(REFERENCE_POINTS):
         values = [(10 * k + f + 1) * 1e-290 for f in range(4)]
@@ -105,38 +108,44 @@ def _templates():
         trajectory.points.append(JointTrajectoryPoint(
             positions=[values[0]], velocities=[values[1]], accelerations=[values[2]],
             effort=[values[3]], time_from_start=Duration(sec=sec, nanosec=nanosec)))
-    types = interfaces.TOPIC_TYPES
+    types = contract.TOPIC_TYPES
     return {
         'state': Template(state, {'y': [1.0e-300], 'dy': [2.0e-300], 'effort': [3.0e-300]},
-                          types[interfaces.STATE_TOPIC]),
-        'pressure': Template(pressure, {'p': [4.0e-300]}, types[interfaces.PRESSURE_TOPICS[0]]),
-        'command': Template(command, {'v': [5.0e-300]}, types[interfaces.COMMAND_TOPIC]),
-        'reference': Template(trajectory, markers, types[interfaces.REFERENCE_TOPIC]),
-        'clock': Template(Clock(), {}, types[interfaces.CLOCK_TOPIC]),
+                          types[contract.STATE_TOPIC]),
+        'pressure': Template(pressure, {'p': [4.0e-300]}, types[contract.PRESSURE_TOPICS[0]]),
+        'command': Template(command, {'v': [5.0e-300]}, types[contract.COMMAND_TOPIC]),
+        'reference': Template(trajectory, markers, types[contract.REFERENCE_TOPIC]),
+        'clock': Template(Clock(), {}, types[contract.CLOCK_TOPIC]),
     }
 
 
-def write_synthetic_bag(directory, duration_s=10.0, rate_hz=1000.0, compression='zstd',
-                        chunk_size=1 << 20, with_clock=True, close=True):
+def write_synthetic_bag(directory: str | os.PathLike, duration_s: float = 10.0,
+                        rate_hz: float = 1000.0, compression: str = 'zstd',
+                        chunk_size: int = 1 << 20, with_clock: bool = True, close: bool = True,
+                        parameters: dict[str, str] | None = None) -> BagRecorder:
     """Write the synthetic trial into a new bag directory; returns the BagRecorder.
 
     Stamps are k / rate_hz from 0 (lockstep); log times equal the stamps plus 0.1 ms.
     ``close=False`` leaves the bag open (its file then ends after the last full chunk).
+    ``parameters``: the recording parameters to store, as the evaluator does
+    (:mod:`pneumatic_eval.bag_metadata`); None: none, as ``ros2 bag record`` or an older
+    evaluator.
     """
     templates = _templates()
-    sample_qos = QosProfile.from_rclpy(interfaces.sample_publisher_qos())
-    recorder = BagRecorder(directory, compression=compression, chunk_size=chunk_size)
+    sample_qos = QosProfile.from_rclpy(contract.sample_publisher_qos())
+    recorder = BagRecorder(directory, compression=compression, chunk_size=chunk_size,
+                           parameters=parameters)
     channel = {}
-    for topic in (interfaces.STATE_TOPIC, *interfaces.PRESSURE_TOPICS, interfaces.COMMAND_TOPIC):
-        channel[topic] = recorder.add_topic('/' + topic, interfaces.TOPIC_TYPES[topic],
+    for topic in (contract.STATE_TOPIC, *contract.PRESSURE_TOPICS, contract.COMMAND_TOPIC):
+        channel[topic] = recorder.add_topic('/' + topic, contract.TOPIC_TYPES[topic],
                                             [sample_qos])
     channel['reference'] = recorder.add_topic(
-        '/reference', interfaces.TOPIC_TYPES['reference'],
-        [QosProfile.from_rclpy(interfaces.reference_publisher_qos())])
+        '/reference', contract.TOPIC_TYPES['reference'],
+        [QosProfile.from_rclpy(contract.reference_publisher_qos())])
     if with_clock:
         channel['clock'] = recorder.add_topic(
-            '/clock', interfaces.TOPIC_TYPES['/clock'],
-            [QosProfile.from_rclpy(interfaces.clock_publisher_qos())])
+            '/clock', contract.TOPIC_TYPES['/clock'],
+            [QosProfile.from_rclpy(contract.clock_publisher_qos())])
     period_ns = round(1e9 / rate_hz)
     n = int(round(duration_s * rate_hz))
     stamps = np.arange(n, dtype=np.int64) * period_ns
@@ -159,11 +168,11 @@ def write_synthetic_bag(directory, duration_s=10.0, rate_hz=1000.0, compression=
             next_reference += REFERENCE_PERIOD_NS
         if with_clock:
             write(channel['clock'], templates['clock'].fill(stamp), log)
-        write(channel[interfaces.STATE_TOPIC],
+        write(channel[contract.STATE_TOPIC],
               state_t.fill(stamp, y=y[k], dy=dy[k], effort=0.0), log, stamp)
-        write(channel[interfaces.PRESSURE_TOPICS[0]], pressure_t.fill(stamp, p=p1[k]), log, stamp)
-        write(channel[interfaces.PRESSURE_TOPICS[1]], pressure_t.fill(stamp, p=p2[k]), log, stamp)
-        write(channel[interfaces.COMMAND_TOPIC],
+        write(channel[contract.PRESSURE_TOPICS[0]], pressure_t.fill(stamp, p=p1[k]), log, stamp)
+        write(channel[contract.PRESSURE_TOPICS[1]], pressure_t.fill(stamp, p=p2[k]), log, stamp)
+        write(channel[contract.COMMAND_TOPIC],
               command_t.fill(stamp, v=volts[k]), log + 200_000, stamp)
     if close:
         recorder.close()

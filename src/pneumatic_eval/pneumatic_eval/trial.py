@@ -4,7 +4,7 @@ The evaluator node fills a :class:`Trial` while it records (:class:`TrialBuilder
 bag reader fills one from a bag. :func:`evaluate` then does the same for both: sort the
 state samples by stamp (a sample re-sent in lockstep counts once), take the desired
 position at each stamp from the recorded reference through the controllers' own
-:class:`pneumatic_controllers.trajectory.ReferenceBuffer`, match each sample's command by
+:class:`pneumatic_common.reference_buffer.ReferenceBuffer`, match each sample's command by
 stamp, and call :func:`pneumatic_eval.metrics.trial_metrics`. So the index the node reports
 and the one ``analyze`` computes from the bag are the same function of the same numbers.
 """
@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneumatic_plant import interfaces
-from pneumatic_plant.realtime import LATE_COMMAND_SHARE_LIMIT
+from pneumatic_common import contract
+from pneumatic_common.realtime import LATE_COMMAND_SHARE_LIMIT
 
 from . import metrics
 
@@ -150,7 +150,7 @@ def reference_buffer(reference):
 
     :returns: (buffer, number of messages it rejected: unordered stamps, NaN/inf values).
     """
-    from pneumatic_controllers.trajectory import ReferenceBuffer
+    from pneumatic_common.reference_buffer import ReferenceBuffer
 
     kept, rejected = [], 0
     starts, ends = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)  # later spans
@@ -187,9 +187,10 @@ def _merge_span(starts, ends, a, b):
             np.concatenate((ends[:lo], [b], ends[hi:])))
 
 
-def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STEADY_STATE_AFTER,
-             buffer=None):
+def evaluate(trial, valve, steady_state_after=metrics.STEADY_STATE_AFTER, buffer=None):
     """:class:`Evaluation` of ``trial`` (see the module docstring).
+
+    :param valve: the :class:`pneumatic_plant.model.Valve` mapping the voltage to u.
 
     :param buffer: the ReferenceBuffer to sample y_d from; default: one built from
         ``trial.reference`` by :func:`reference_buffer` (the node passes the buffer it
@@ -201,21 +202,19 @@ def evaluate(trial, conductance_max, voltage_max, steady_state_after=metrics.STE
     stamps, (y,), duplicates = first_by_stamp(state.stamp_ns, state.position)
     y_d = np.asarray(buffer.sample_many(stamps)[0], dtype=float)
     voltage, matched = match_by_stamp(stamps, trial.command.stamp_ns, trial.command.voltage)
-    result = metrics.trial_metrics(stamps, y, y_d, voltage, conductance_max, voltage_max,
-                                   command_matched=matched,
+    result = metrics.trial_metrics(stamps, y, y_d, voltage, valve, command_matched=matched,
                                    steady_state_after=steady_state_after)
-    running_t, running = metrics.running_index(stamps, y, y_d, voltage, conductance_max,
-                                               voltage_max)
+    running_t, running = metrics.running_index(stamps, y, y_d, voltage, valve)
     p1 = match_by_stamp(stamps, trial.pressure_1.stamp_ns, trial.pressure_1.pressure)[0]
     p2 = match_by_stamp(stamps, trial.pressure_2.stamp_ns, trial.pressure_2.pressure)[0]
     return Evaluation(
         metrics=result, stamp_ns=stamps, t_s=running_t, y=y, y_d=y_d, voltage=voltage,
-        conductance=conductance_max * voltage / voltage_max, pressure_1=p1, pressure_2=p2,
+        conductance=valve.conductance(voltage), pressure_1=p1, pressure_2=p2,
         running_index=running, duplicate_samples=duplicates)
 
 
 #: The contract topics a trial needs, by role (the evaluator's and bag reader's names).
-CONTRACT_ROLES = ('state', 'pressure_1', 'pressure_2', 'command', 'reference')
+CONTRACT_ROLES = contract.TRIAL_ROLES     # state, pressure_1, pressure_2, command, reference
 #: A stream that matches fewer than this share of the state samples (pressures and command:
 #: a message with the sample's stamp; reference: a desired position at the stamp) is
 #: *missing*: no index is reported over the trial.
@@ -279,7 +278,7 @@ def completeness(trial, evaluation, topics=None):
     return Completeness(missing, warnings, shares)
 
 
-def late_commands(trial: Trial, topic: str = interfaces.COMMAND_TOPIC) -> tuple:
+def late_commands(trial: Trial, topic: str = contract.COMMAND_TOPIC) -> tuple:
     """A realtime trial's timing as the recording shows it: ``(share, p99_ns, warning)``,
     the share of commands received more than one sample period (the smallest state stamp
     step, which skipped periods do not widen) after the stamp of the sample they answer,
@@ -330,7 +329,7 @@ class TrialBuilder:
     """
 
     def __init__(self):
-        from pneumatic_controllers.trajectory import ReferenceBuffer
+        from pneumatic_common.reference_buffer import ReferenceBuffer
         self.buffer = ReferenceBuffer()
         self.rejected_references = 0
         self._reference = []

@@ -13,7 +13,7 @@ from pneumatic_eval import bag_reader, synthetic
 from pneumatic_eval.bag_reader import BagError, Topics, read_bag
 from pneumatic_eval.mcap_recorder import BagRecorder
 
-from test_cdr import fluid_pressure, joint_state, wire
+from ros_messages import fluid_pressure, joint_state, wire
 
 DURATION = 3.0
 
@@ -108,7 +108,7 @@ def test_namespaced_bag_and_topic_options(tmp_path):
     state = wire(joint_state(1), 'sensor_msgs/msg/JointState')
     command = wire(joint_state(1, names=('valve',), position=(), velocity=(), effort=(1.5,)),
                    'sensor_msgs/msg/JointState')
-    from test_cdr import trajectory
+    from ros_messages import trajectory
     reference = serialize_message(trajectory(0, [(0, [0.3], [0.0], [0.0], [0.0])] * 1))
     topics = (('state', 'sensor_msgs/msg/JointState', state),
               ('valve/command', 'sensor_msgs/msg/JointState', command),

@@ -6,19 +6,19 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from pneumatic_eval import bag_reader, bag_repair
+from pneumatic_common import contract
+from pneumatic_eval import bag_metadata, bag_reader, bag_repair
 from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile
-from pneumatic_plant import interfaces
 
 from test_mcap_recorder import contract_messages
 
 
-def _cut_bag(directory, cut_inside_chunk=0):
+def _cut_bag(directory, cut_inside_chunk=0, parameters=None):
     """A bag whose recorder 'died': the file as it is after the last complete chunk
     (the open chunk only in memory), optionally cut ``cut_inside_chunk`` bytes further
     into a chunk that was written. Returns (bag directory, messages in the whole chunks)."""
-    recorder = BagRecorder(directory / 'src', chunk_size=16 * 1024)
-    qos = (QosProfile.from_rclpy(interfaces.sample_publisher_qos()),)
+    recorder = BagRecorder(directory / 'src', chunk_size=16 * 1024, parameters=parameters)
+    qos = (QosProfile.from_rclpy(contract.sample_publisher_qos()),)
     channels = {}
     sizes = []                      # file size and messages written at each chunk's end
     for topic, type_name, data, log, publish in contract_messages():
@@ -70,7 +70,7 @@ def test_a_cut_bag_is_made_whole_for_rosbags_and_mcap(tmp_path, cut):
     state = [t for t in info['topics_with_message_count']
              if t['topic_metadata']['name'] == '/state'][0]['topic_metadata']
     assert state['type'] == 'sensor_msgs/msg/JointState'
-    assert state['offered_qos_profiles'][0]['depth'] == interfaces.SAMPLE_HISTORY_DEPTH
+    assert state['offered_qos_profiles'][0]['depth'] == contract.SAMPLE_HISTORY_DEPTH
     assert state['type_description_hash'].startswith('RIHS01_')
     recording = bag_reader.read_bag(bag)
     assert not recording.truncated
@@ -103,3 +103,20 @@ def test_unreadable_input_is_one_clear_error(tmp_path, capsys):
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 3 and all(line.startswith('repair_bag: ') for line in lines)
     assert 'no such file' in lines[0] and 'no .mcap' in lines[1] and 'MCAP' in lines[2]
+
+
+def test_a_cut_bag_keeps_its_recording_parameters(tmp_path):
+    """The parameters record, written before the first chunk, survives the kill, and the
+    repaired file and its metadata.yaml carry it (analyze then uses the bag's valve)."""
+    recorded = {'valve.conductance_max': '2e-07', 'valve.voltage_max': '10.0',
+                'steady_state_after': '0.5'}
+    bag, _ = _cut_bag(tmp_path, 1000, parameters=recorded)
+    assert bag_metadata.recorded_parameters(bag) == {k: float(v) for k, v in recorded.items()}
+    assert bag_repair.repair(bag).repaired
+    assert bag_metadata.metadata_records(bag / 'cut_0.mcap')[bag_metadata.RECORD_NAME] == recorded
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert {k: info['custom_data'][k] for k in recorded} == recorded
+    with open(bag / 'cut_0.mcap', 'rb') as f:
+        records = {m.name: m.metadata for m in make_reader(f, validate_crcs=True).iter_metadata()}
+    assert records[bag_metadata.RECORD_NAME] == recorded
+    assert bag_metadata.recorded_parameters(bag)['valve.conductance_max'] == 2e-7

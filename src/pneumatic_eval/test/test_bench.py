@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from pneumatic_eval import bench_report, bench_stats as bench
+from pneumatic_common.timing import MicrosecondHistogram, bin_width
+from pneumatic_eval.bench import report as bench_report, stats as bench
 from pneumatic_eval.json_finite import finite
-from pneumatic_plant.loop_stats import MicrosecondHistogram, bin_width
 
 # A /proc/<pid>/stat line whose command contains spaces and parentheses, as proc(5) allows.
 STAT = ('4242 (python (x) y) S 1 4242 4242 0 -1 4194560 1234 0 0 0 '
@@ -298,7 +298,7 @@ def test_json_field_names_are_the_documented_ones():
 
 
 def test_floor_figures_and_our_figures_as_multiples_of_them():
-    from pneumatic_eval import floor_benchmark
+    from pneumatic_eval.bench import floor as floor_benchmark
     floor = floor_benchmark.figures(np.array([200_000, 250_000, 300_000, 1_200_000]), 1, 2500.0,
                                     0.125, 0.25, recorded=(np.array([400_000, 600_000]), 0,
                                                            0.25, 0.125, 0.125))
@@ -331,7 +331,7 @@ def test_floor_figures_and_our_figures_as_multiples_of_them():
 
 
 def test_the_floors_cpu_window_is_cpu_seconds_over_wall_seconds_between_marks(monkeypatch):
-    from pneumatic_eval import floor_benchmark
+    from pneumatic_eval.bench import floor as floor_benchmark
     clock = {'wall': 100.0, 'cpu': 5.0}
     monkeypatch.setattr(floor_benchmark.time, 'monotonic', lambda: clock['wall'])
     monkeypatch.setattr(floor_benchmark.time, 'process_time', lambda: clock['cpu'])
@@ -368,7 +368,7 @@ def _gone(pids, timeout):
 
 
 def test_the_load_runs_busy_processes_only_inside_the_with_block_even_on_an_exception():
-    from pneumatic_eval import bench_load, bench_stats
+    from pneumatic_eval.bench import load as bench_load, stats as bench_stats
     with pytest.raises(RuntimeError):
         with bench_load.BusyLoad(2) as load:
             pids = load.pids
@@ -392,7 +392,7 @@ def test_the_load_dies_with_the_bench_even_by_kill_9():
     starter = subprocess.Popen(
         [sys.executable, '-c',
          'import sys, time\n'
-         'from pneumatic_eval.bench_load import BusyLoad\n'
+         'from pneumatic_eval.bench.load import BusyLoad\n'
          'load = BusyLoad(2).start()\n'
          'print(*load.pids, flush=True)\n'
          'time.sleep(60)\n'],
@@ -412,7 +412,7 @@ def test_the_bags_stamps_and_window_tracking_come_from_the_projects_own_reader(t
     window's samples, steady from 1 s after the first command."""
     from pneumatic_eval import synthetic
     from pneumatic_eval.bag_reader import read_bag
-    from pneumatic_eval.bench_realtime import recorded_stamps, steady_tracking, topic_stamps
+    from pneumatic_eval.bench.realtime import recorded_stamps, steady_tracking, topic_stamps
     synthetic.write_synthetic_bag(tmp_path / 'bag', duration_s=2.5)
     trial = read_bag(tmp_path / 'bag').trial
     fallback, reader = topic_stamps(tmp_path / 'bag'), recorded_stamps(trial)

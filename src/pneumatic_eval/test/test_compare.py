@@ -13,8 +13,9 @@ import signal
 import numpy as np
 import pytest
 
-from pneumatic_eval import compare, compare_summary, metrics, run_directory
+from pneumatic_eval import compare, compare_summary, compare_trial, metrics, run_directory
 from pneumatic_eval.json_finite import finite
+from pneumatic_plant.model import Valve
 
 TOPICS = {'state': '/state', 'pressure_1': '/chamber_1/pressure',
           'pressure_2': '/chamber_2/pressure', 'command': '/valve/command',
@@ -27,7 +28,7 @@ def report(duration_s=5.0, commands=True, missing=(), warnings=()):
     stamps = (t * 1e9).astype(np.int64) + 10**18
     y_d = 0.25 + 0.15 * np.sin(2 * np.pi * t)
     voltage = np.full(t.size, 1.0) if commands else np.full(t.size, np.nan)
-    m = metrics.trial_metrics(stamps, y_d + 1e-3, y_d, voltage, 1e-7, 10.0)
+    m = metrics.trial_metrics(stamps, y_d + 1e-3, y_d, voltage, Valve(10.0, 1e-7))
     result = {'metrics': finite(m.as_dict()), 'topics': dict(TOPICS)}
     if missing or warnings:
         result.update(missing_topics=list(missing), warnings=list(warnings))
@@ -43,7 +44,7 @@ class FakeTrials:
         self.reports, self.fail, self.tag, self.ran = reports or {}, fail, tag, []
 
     def __call__(self, controller, out_dir, duration, mode, env, timeout, plant_kind='sim',
-                 priority=0):
+                 priority=0, params_files=()):
         run = out_dir / controller
         (run / 'logs').mkdir(parents=True, exist_ok=True)
         (run / 'logs' / f'{controller}_node.log').write_text(f'{self.tag}\n')
@@ -61,7 +62,8 @@ class FakeTrials:
 def figures(monkeypatch):
     written = []
     monkeypatch.setattr(compare, 'write_figures',
-                        lambda out, controllers: written.append(list(controllers)) or 0)
+                        lambda out, controllers, params_files=():
+                        written.append(list(controllers)) or 0)
     return written
 
 
@@ -287,7 +289,7 @@ def test_the_emulator_path_gives_the_driver_time_to_configure(monkeypatch, tmp_p
         def __exit__(self, *exc):
             return False
 
-        def start(self, package, name, *args):
+        def start(self, package, name, *args, log_name=None):
             started.append((name, list(args)))
             self.processes.append(Process(name))
             return self.processes[-1]
@@ -295,14 +297,17 @@ def test_the_emulator_path_gives_the_driver_time_to_configure(monkeypatch, tmp_p
     def finished(processes, timeout):
         bag = tmp_path / 'fl' / 'bag'
         bag.mkdir(parents=True)
-        (bag / compare.REPORT_NAME).write_text(json.dumps(report()))
+        (bag / compare_trial.REPORT_NAME).write_text(json.dumps(report()))
         return processes[0]                             # the evaluator
-    monkeypatch.setattr(compare, 'ProcessGroup', Group)
-    monkeypatch.setattr(compare, 'wait_any', finished)
-    compare.run_trial('fl', tmp_path, 5.0, 'realtime', {}, 60.0, plant_kind='emulator')
+    monkeypatch.setattr(compare_trial, 'ProcessGroup', Group)
+    monkeypatch.setattr(compare_trial, 'wait_any', finished)
+    compare_trial.run_trial('fl', tmp_path, 5.0, 'realtime', {}, 60.0, plant_kind='emulator')
     driver = dict(started)['driver_node']
     assert driver[driver.index('autostart:=true') - 1] == '-p'
     assert driver[driver.index('configure_timeout:=30.0') - 1] == '-p'
+    # The law runs in the generic node under its own node name.
+    assert dict(started)['controller_node'] == [
+        '--ros-args', '-p', 'law:=fl', '-r', '__node:=fl_node']
 
 
 def test_a_killed_compare_leaves_the_last_complete_run(tmp_path):
@@ -378,7 +383,7 @@ def test_a_trial_without_commands_is_reported_loudly(monkeypatch, tmp_path, figu
 
 def test_every_figure_missing_is_explained():
     m = finite(metrics.trial_metrics(np.array([1], dtype=np.int64), [0.1], [np.nan], [np.nan],
-                                     1e-7, 10.0).as_dict())
+                                     Valve(10.0, 1e-7)).as_dict())
     reasons = compare_summary.unavailable(m)
     assert set(reasons) == set(compare_summary.FIGURES)
     assert set(reasons.values()) == {'1 state sample(s): too few for a figure'}
@@ -398,3 +403,42 @@ def test_a_missing_pressure_topic_is_named_as_the_reason():
     assert entry['incomplete'] == ('the smc trial is incomplete: /chamber_2/pressure missing; '
                                    'its I(e,u) is not reported')
     assert entry['rms_error_m'] == pytest.approx(1e-3)
+
+
+def test_the_table_keeps_its_layout_and_shows_a_law_without_a_paper_figure():
+    """The README's make demo table, from the figures of that run: the metric table makes
+    the same text. A law the paper has no figure for gets '-' there."""
+    figures = {'I_eu': 0.00260230329102237, 'steady_max_abs_error_m': 0.00016682073576892997,
+               'rms_error_m': 0.0026023, 'rms_voltage_v': 7.04, 'max_abs_error_m': 0.0208,
+               'max_abs_voltage_v': 10.0, 'unavailable': {}}
+    summary = {'paper': {'smc': compare.paper.REPORTED['smc']},
+               'controllers': {'smc': figures, 'mine': dict(figures, I_eu=0.003)}}
+    lines = compare_summary.format_table(summary).splitlines()
+    assert lines[0] == ('controller   I(e,u) paper  I(e,u) ours  max|e| paper  max|e| ours*  '
+                        'RMS e ours   RMS V')
+    assert lines[1] == ('smc            1.8213e-03   2.6023e-03       0.40 mm      0.167 mm    '
+                        '2.602 mm    7.04')
+    assert lines[2] == ('mine                    -   3.0000e-03             -      0.167 mm    '
+                        '2.602 mm    7.04')
+    assert 'ranking by I(e,u): smc < mine' in lines[3]
+
+
+def test_a_new_metric_is_one_entry(monkeypatch):
+    """One Metric appended to metrics.METRICS reaches the report's metrics, summary.json
+    (with its n/a reason) and compare's table, with no other edit."""
+    extra = metrics.Metric('max_abs_conductance', 'max |u|', 'm^3/(s Pa)', 1.0, '.4g',
+                           lambda s: metrics._max_abs(s.u, s.u_valid), needs='voltage',
+                           summary=True, column=metrics.Column('max|u|', 10, '.2e'))
+    monkeypatch.setattr(metrics, 'METRICS', metrics.METRICS + (extra,))
+    ours = report()
+    assert ours['metrics']['max_abs_conductance'] == pytest.approx(1e-8)
+    entry = compare_summary.summary_entry(ours, 'pid', 'lockstep')
+    assert entry['max_abs_conductance'] == pytest.approx(1e-8)
+    silent = compare_summary.summary_entry(report(commands=False), 'fl', 'lockstep')
+    assert silent['max_abs_conductance'] is None
+    assert silent['unavailable']['max_abs_conductance'] == 'no command answered any sample'
+    table = compare_summary.format_table({'paper': compare.paper.REPORTED,
+                                          'controllers': {'pid': entry, 'fl': silent}})
+    assert table.splitlines()[0].endswith('  max|u|')
+    assert table.splitlines()[1].endswith('  1.00e-08')
+    assert 'fl: n/a: no command answered any sample' in table

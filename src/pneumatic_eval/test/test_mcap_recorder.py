@@ -10,11 +10,11 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 
-from pneumatic_eval import msgdefs
+from pneumatic_common import contract
+from pneumatic_eval import bag_metadata, msgdefs
 from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile, RecorderError
-from pneumatic_plant import interfaces
 
-from test_cdr import fluid_pressure, joint_state, trajectory, wire
+from ros_messages import fluid_pressure, joint_state, trajectory, wire
 
 SAMPLES = 300
 
@@ -57,7 +57,7 @@ def contract_messages():
 def recorded(tmp_path_factory):
     directory = tmp_path_factory.mktemp('bags') / 'trial'
     messages = contract_messages()
-    qos = QosProfile.from_rclpy(interfaces.sample_publisher_qos())
+    qos = QosProfile.from_rclpy(contract.sample_publisher_qos())
     with BagRecorder(directory, compression='zstd', chunk_size=16_384,
                      custom_data={'controller': 'smc'}) as recorder:
         channels = {}
@@ -116,7 +116,7 @@ def test_mcap_reader_with_crcs_sees_the_ros2_profile(recorded):
                 type_name, 'ros2msg', 'cdr')
             assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
             qos = yaml.safe_load(channel.metadata['offered_qos_profiles'])
-            assert qos[0]['reliability'] == 'reliable' and qos[0]['depth'] == interfaces.SAMPLE_HISTORY_DEPTH
+            assert qos[0]['reliability'] == 'reliable' and qos[0]['depth'] == contract.SAMPLE_HISTORY_DEPTH
             assert qos[0]['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
         read = [(ch.topic, bytes(m.data), m.log_time, m.publish_time)
                 for _, ch, m in reader.iter_messages(log_time_order=False)]
@@ -218,3 +218,29 @@ def test_a_chunk_is_written_after_chunk_duration_of_log_time(tmp_path):
     assert len(spans['sized']) == 1
     assert len(spans['timed']) == 10
     assert all(end - start == 100_000_000 for start, end in spans['timed'][:-1])
+
+
+def test_the_recording_parameters_come_first_and_in_custom_data(tmp_path):
+    """The parameters record is the first record after the header (before any chunk, so
+    a killed recorder keeps it); mcap's reader sees it; metadata.yaml repeats it."""
+    parameters = {'valve.conductance_max': '1e-07', 'valve.voltage_max': '10.0',
+                  'steady_state_after': '1.0'}
+    with BagRecorder(tmp_path / 'bag', custom_data={'recorded_by': '/me'},
+                     parameters=parameters) as recorder:
+        qos = (QosProfile.from_rclpy(contract.sample_publisher_qos()),)
+        for topic, type_name, data, log, publish in contract_messages()[:50]:
+            recorder.write(recorder.add_topic(topic, type_name, qos), data, log, publish)
+    raw = recorder.path.read_bytes()
+    header_end = 8 + 9 + int.from_bytes(raw[9:17], 'little')
+    assert raw[header_end] == 0x0C                          # Metadata
+    assert bag_metadata.metadata_records(recorder.path) == {
+        bag_metadata.RECORD_NAME: parameters, 'rosbag2': bag_metadata.metadata_records(
+            recorder.path)['rosbag2']}
+    with open(recorder.path, 'rb') as f:
+        names = [m.name for m in make_reader(f, validate_crcs=True).iter_metadata()]
+    assert names == [bag_metadata.RECORD_NAME, 'rosbag2']
+    info = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    assert info['rosbag2_bagfile_information']['custom_data'] == {'recorded_by': '/me',
+                                                                  **parameters}
+    assert bag_metadata.recorded_parameters(tmp_path / 'bag') == {
+        k: float(v) for k, v in parameters.items()}

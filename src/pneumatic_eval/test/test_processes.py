@@ -8,14 +8,15 @@ import sys
 
 import pytest
 
+from pneumatic_common.stop_signals import PARENT_PID_VARIABLE
 from pneumatic_eval.processes import NodeProcess
-from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE
 
 # The child: takes over the stop signals as every node's run() does, and waits for a stop
 # a minute at most.
 CHILD = '''
 import os, threading
-from pneumatic_plant.stop_signals import PARENT_PID_VARIABLE, take_over
+
+from pneumatic_common.stop_signals import PARENT_PID_VARIABLE, take_over
 request = take_over()
 print('inherited', os.environ.get(PARENT_PID_VARIABLE), flush=True)
 stopped = threading.Event()

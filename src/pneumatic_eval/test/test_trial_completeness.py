@@ -2,6 +2,7 @@
 import numpy as np
 
 from pneumatic_eval import trial
+from pneumatic_plant.model import Valve
 
 
 def _trial(samples=1000, pressures=1.0, commands=1.0, reference=True):
@@ -18,7 +19,7 @@ def _trial(samples=1000, pressures=1.0, commands=1.0, reference=True):
                                                    np.zeros(samples), np.zeros(samples),
                                                    np.zeros(samples)))
     recorded = built.trial()
-    return recorded, trial.evaluate(recorded, 1e-7, 10.0, buffer=built.buffer)
+    return recorded, trial.evaluate(recorded, Valve(10.0, 1e-7), buffer=built.buffer)
 
 
 def test_a_complete_trial_misses_nothing():

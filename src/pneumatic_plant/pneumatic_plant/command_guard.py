@@ -28,19 +28,19 @@ class CommandGuard:
     simulated time in lockstep), so the guard is deterministic under test.
     """
 
-    def __init__(self, voltage_max, timeout):
+    def __init__(self, voltage_max: float, timeout: float) -> None:
         self.voltage_max = float(voltage_max)
         self.timeout = float(timeout)
         self.counters = CommandCounters()
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget the last command: the valve is at 0 V until a new one arrives."""
         self._voltage = 0.0
         self._received_at = None
         self._timed_out = True
 
-    def offer(self, voltage, now):
+    def offer(self, voltage: float, now: float) -> float | None:
         """Take a command received at ``now`` (s). Returns the voltage kept, or None when
         the command was dropped (NaN or infinite)."""
         self.counters.received += 1
@@ -55,7 +55,7 @@ class CommandGuard:
         self._timed_out = False
         return self._voltage
 
-    def voltage(self, now):
+    def voltage(self, now: float) -> tuple[float, bool]:
         """Voltage (V) to apply at ``now`` (s): the latest command, or 0 V once it is older
         than ``timeout``. Returns (voltage, newly_timed_out)."""
         if self._received_at is None:

@@ -19,17 +19,47 @@ import math
 import random
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+from pneumatic_common import stop_signals
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError, load_parameters, read_file
 
 from . import device_protocol as protocol
-from . import stop_signals
 from .device_calibration import SensorCalibration
 from .model import AxisParameters
-from .params import ConfigError, load_parameters, read_file, require
 from .simulator import Simulator
-from .transport import UdpTransport
+from .transport import DatagramTransport, UdpTransport
 
 NODE_NAME = 'device_emulator'
+
+
+def _non_negative(name, description, unit):
+    return Param(name, 'double', description, unit, gt_eq=0.0, finite=True)
+
+
+#: The emulator's parameters (config/nodes.yaml ``device_emulator``; the sensor calibration
+#: ``calibration.*`` is :class:`SensorCalibration`'s).
+SCHEMA = Schema(
+    Param('local_address', 'string', 'address the emulated I/O board listens on'),
+    Param('local_port', 'int', 'UDP port the emulated I/O board listens on',
+          bounds=(0, 65535)),
+    Param('host_address', 'string', "where sensor frames go (driver_node's local address)"),
+    Param('host_port', 'int', "where sensor frames go (driver_node's local port)",
+          bounds=(1, 65535)),
+    Param('rate_hz', 'double', 'sensor frames per second', 'Hz', gt=0.0, lt_eq=10000.0),
+    Param('watchdog_timeout', 'double', 'time without a valid command -> valve 0 V, '
+          'WATCHDOG_TRIPPED', 's', gt=0.0, finite=True),
+    Param('send_velocity', 'bool', 'frames carry the velocity (false: the driver estimates '
+          'it)'),
+    _non_negative('position_noise', 'standard deviation of the position reading', 'm'),
+    _non_negative('pressure_noise', 'standard deviation of each pressure reading', 'Pa'),
+    Param('seed', 'int', 'seed of the noise'),
+    _non_negative('duration', 'model time to run; 0 = until stopped', 's'),
+    _non_negative('status_period', 'time between status lines on stdout; 0 = none', 's'),
+)
 
 
 @dataclass(frozen=True)
@@ -54,35 +84,8 @@ class EmulatorSettings:
     @classmethod
     def from_parameters(cls, values):
         axis = AxisParameters.from_parameters(values)
-        settings = cls(
-            axis=axis, calibration=SensorCalibration.from_parameters(values, axis),
-            local_address=require(values, 'local_address', str),
-            local_port=require(values, 'local_port', int),
-            host_address=require(values, 'host_address', str),
-            host_port=require(values, 'host_port', int),
-            rate_hz=require(values, 'rate_hz'),
-            watchdog_timeout=require(values, 'watchdog_timeout'),
-            send_velocity=require(values, 'send_velocity', bool),
-            position_noise=require(values, 'position_noise'),
-            pressure_noise=require(values, 'pressure_noise'),
-            seed=require(values, 'seed', int),
-            duration=require(values, 'duration'),
-            status_period=require(values, 'status_period'))
-        settings.validate()
-        return settings
-
-    def validate(self):
-        def bad(name, why):
-            raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: {why}')
-
-        if not 0.0 < self.rate_hz <= 10000.0:
-            bad('rate_hz', 'must be in (0, 10000] Hz')
-        if not self.watchdog_timeout > 0.0:
-            bad('watchdog_timeout', 'must be > 0 s')
-        for name in ('position_noise', 'pressure_noise', 'duration', 'status_period'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                bad(name, 'must be finite and >= 0')
+        return cls(axis=axis, calibration=SensorCalibration.from_parameters(values, axis),
+                   **SCHEMA.validate(values))
 
     @property
     def period(self):
@@ -108,7 +111,7 @@ class EmulatorCore:
     :param transport: a :class:`pneumatic_plant.transport.DatagramTransport` to the host.
     """
 
-    def __init__(self, settings, transport):
+    def __init__(self, settings: EmulatorSettings, transport: DatagramTransport) -> None:
         self.settings = settings
         self.transport = transport
         self.sim = Simulator(settings.axis, settings.period)
@@ -122,7 +125,7 @@ class EmulatorCore:
         self._last_command_s = None
 
     # -- commands --------------------------------------------------------------------
-    def receive_commands(self, now_s):
+    def receive_commands(self, now_s: float) -> None:
         """Apply every command frame waiting in the transport (the newest valid wins)."""
         while True:
             data = self.transport.receive(0.0)
@@ -130,7 +133,7 @@ class EmulatorCore:
                 return
             self.handle_command(data, now_s)
 
-    def handle_command(self, data, now_s):
+    def handle_command(self, data: bytes, now_s: float) -> None:
         c = self.counters
         try:
             frame = protocol.unpack_command(data)
@@ -153,7 +156,7 @@ class EmulatorCore:
         self._last_command_s = now_s
         c.commands_applied += 1
 
-    def check_watchdog(self, now_s):
+    def check_watchdog(self, now_s: float) -> None:
         """Valve to 0 V, output disabled, once no valid command came for the timeout."""
         if self.tripped:
             return
@@ -164,7 +167,7 @@ class EmulatorCore:
             self.counters.watchdog_trips += 1
 
     # -- sampling --------------------------------------------------------------------
-    def tick(self, now_s, periods=1):
+    def tick(self, now_s: float, periods: int = 1) -> None:
         """One period at device time ``now_s`` (s since start): commands, watchdog, model
         over ``periods`` periods (> 1 after a late wake-up), one sensor frame.
 
@@ -182,7 +185,7 @@ class EmulatorCore:
         self.transport.send(protocol.pack_sensor(self.sensor_frame(now_s)))
         self.counters.frames_sent += 1
 
-    def sensor_frame(self, now_s):
+    def sensor_frame(self, now_s: float) -> protocol.SensorFrame:
         """The frame for the current model state (raw counts, noise added)."""
         s, cal = self.settings, self.settings.calibration
         y, velocity, p1, p2 = self.sim.state
@@ -207,7 +210,7 @@ class EmulatorCore:
             applied_voltage_mv=protocol.volts_to_millivolts(self.voltage), status=int(status),
             last_command_sequence=self.last_command_sequence)
 
-    def status_line(self):
+    def status_line(self) -> str:
         y, velocity, p1, p2 = self.sim.state
         c = self.counters
         return (f'device_emulator: t={self.sim.time:.3f} s y={y:.4f} m v={velocity:+.3f} m/s '
@@ -218,8 +221,9 @@ class EmulatorCore:
                 f'watchdog_trips={c.watchdog_trips} missed={c.missed_periods}')
 
 
-def run_realtime(core, clock=time.perf_counter, sleep=time.sleep, should_stop=lambda: False,
-                 out=sys.stdout):
+def run_realtime(core: EmulatorCore, clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], Any] = time.sleep,
+                 should_stop: Callable[[], bool] = lambda: False, out: TextIO = sys.stdout) -> int:
     """Tick ``core`` at absolute deadlines t0 + k * period until stopped or its duration.
 
     Returns the number of periods run.
@@ -263,7 +267,7 @@ def _parse_value(text, default):
     return text
 
 
-def parse_arguments(argv):
+def parse_arguments(argv: list[str]) -> dict[str, Any]:
     """{parameter: value} from config/ (+ --params-file files) and the command line."""
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument('--params-file', action='append', default=[])
@@ -291,7 +295,7 @@ def parse_arguments(argv):
     return values
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         settings = EmulatorSettings.from_parameters(parse_arguments(argv))

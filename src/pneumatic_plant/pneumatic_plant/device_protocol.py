@@ -104,14 +104,14 @@ class CommandFrame:
     flags: int = CommandFlags.ENABLE
 
     @property
-    def enabled(self):
+    def enabled(self) -> bool:
         return bool(self.flags & CommandFlags.ENABLE)
 
 
 class ProtocolError(ValueError):
     """A datagram is not a valid frame; ``kind`` is one of :data:`ERROR_KINDS`."""
 
-    def __init__(self, kind, message):
+    def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
 
@@ -120,19 +120,19 @@ class ProtocolError(ValueError):
 ERROR_KINDS = ('magic', 'version', 'type', 'length', 'checksum')
 
 
-def crc16(data):
+def crc16(data: bytes) -> int:
     """CRC-16/CCITT-FALSE of ``data`` (bytes): poly 0x1021, init 0xFFFF, no reflection."""
     return binascii.crc_hqx(data, 0xFFFF)
 
 
-def volts_to_millivolts(volts):
+def volts_to_millivolts(volts: float) -> int:
     """Valve voltage (V, finite, |V| <= 32.767) -> i16 millivolts, rounded to nearest."""
     if not math.isfinite(volts) or abs(volts) > MILLIVOLT_FIELD_LIMIT:
         raise ValueError(f'valve voltage {volts!r} V does not fit the i16 millivolt field')
     return int(round(volts * 1000.0))
 
 
-def millivolts_to_volts(millivolts):
+def millivolts_to_volts(millivolts: int) -> float:
     return millivolts / 1000.0
 
 
@@ -148,7 +148,7 @@ def _pack_body(layout, name, values):
         raise ValueError(f'{name}: a field is outside its integer type ({exc})') from exc
 
 
-def pack_sensor(frame):
+def pack_sensor(frame: SensorFrame) -> bytes:
     """:class:`SensorFrame` -> 42 bytes."""
     return _seal(FrameType.SENSOR, _pack_body(_SENSOR_BODY, 'sensor frame', (
         frame.sequence, frame.device_time_us, frame.position_raw, frame.pressure_1_raw,
@@ -156,7 +156,7 @@ def pack_sensor(frame):
         frame.last_command_sequence)))
 
 
-def pack_command(frame):
+def pack_command(frame: CommandFrame) -> bytes:
     """:class:`CommandFrame` -> 18 bytes."""
     return _seal(FrameType.COMMAND, _pack_body(_COMMAND_BODY, 'command frame', (
         frame.sequence, frame.sensor_sequence, frame.voltage_mv, int(frame.flags))))
@@ -183,19 +183,19 @@ def _check(data, frame_type, size):
     return data
 
 
-def unpack_sensor(data):
+def unpack_sensor(data: bytes) -> SensorFrame:
     """bytes -> :class:`SensorFrame`; raises :class:`ProtocolError`."""
     data = _check(data, FrameType.SENSOR, SENSOR_FRAME_SIZE)
     return SensorFrame(*_SENSOR_BODY.unpack_from(data, _HEADER.size))
 
 
-def unpack_command(data):
+def unpack_command(data: bytes) -> CommandFrame:
     """bytes -> :class:`CommandFrame`; raises :class:`ProtocolError`."""
     data = _check(data, FrameType.COMMAND, COMMAND_FRAME_SIZE)
     return CommandFrame(*_COMMAND_BODY.unpack_from(data, _HEADER.size))
 
 
-def sequence_delta(new, last):
+def sequence_delta(new: int, last: int) -> int:
     """Signed distance from sequence ``last`` to ``new`` in serial-number arithmetic (u32).
 
     > 0: ``new`` is newer (1 = the next frame; more = frames lost); 0: a repeat;

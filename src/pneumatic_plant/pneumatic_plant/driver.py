@@ -9,7 +9,7 @@ docs/hardware.md describes the behaviour; in short:
   type and length (:func:`device_protocol.unpack_sensor`); a sequence number newer than the
   last accepted one (repeats and older frames are dropped); no SENSOR_FAULT bit; calibrated
   values inside the sensors' physical range. Each rejected frame is counted by reason.
-* Velocity: the device's if the frame has HAS_VELOCITY, else :class:`pneumatic_plant.velocity.VelocityEstimator`
+* Velocity: the device's if the frame has HAS_VELOCITY, else :class:`pneumatic_common.velocity.VelocityEstimator`
   of the position over the device's own clock.
 * Each sample is stamped by the caller (the ROS clock at receipt); the core remembers
   stamp -> sensor sequence so that every command frame echoes the sequence of the sample the
@@ -32,21 +32,24 @@ docs/hardware.md describes the behaviour; in short:
 All times are integer nanoseconds of a monotonic clock passed in by the caller, so the
 core runs deterministically under test.
 """
+from __future__ import annotations
+
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from pneumatic_common.timing import PeriodStats
+from pneumatic_common.velocity import VelocityEstimator
 
 from . import device_protocol as protocol
 from .command_guard import CommandGuard
-from .driver_settings import DriverSettings  # noqa: F401 - re-exported
-from .loop_stats import PeriodStats
+from .driver_diagnostics import DriverCounters, report
+from .driver_safety import SafetyStates
+from .driver_settings import DriverSettings
 from .model import pneumatic_force
-from .velocity import VelocityEstimator
 
 #: How many recent samples (stamp -> sequence) and sent commands are remembered.
 MEMORY = 1000
-
-#: Counter name of each frame type the driver sends.
-SENT_KINDS = ('command', 'keepalive', 'limit', 'safe')
 
 
 @dataclass(frozen=True)
@@ -64,48 +67,23 @@ class Sample:
     force: float            # N, net pneumatic force (eq. 3)
 
 
-@dataclass
-class DriverCounters:
-    """Every frame and command the driver received or sent, by what happened to it."""
-
-    frames_received: int = 0
-    frames_published: int = 0
-    frames_rejected: dict = field(default_factory=lambda: dict.fromkeys(
-        protocol.ERROR_KINDS, 0))
-    frames_repeated: int = 0       # same sequence as the last accepted frame
-    frames_old: int = 0            # older sequence (reordered, replayed)
-    frames_lost: int = 0           # gaps in the sequence
-    frames_sensor_fault: int = 0   # the device flagged SENSOR_FAULT
-    frames_out_of_range: int = 0   # a calibrated value outside the sensors' range
-    commands_received: int = 0
-    unmatched_commands: int = 0    # stamp of no recent sample: dropped
-    stale_commands: int = 0        # answering a sample received > command_timeout ago: dropped
-    late_commands: int = 0         # samples not answered before the next one (as plant_node)
-    commands_blocked: int = 0      # arrived while inactive, e-stopped or faulted: dropped
-    soft_limit_cuts: int = 0
-    stale_events: int = 0
-    estops: int = 0
-    device_watchdog_trips: int = 0
-    frames_sent: dict = field(default_factory=lambda: dict.fromkeys(SENT_KINDS, 0))
-
-
-class DriverCore:
-    """The driver's state machine; see the module docstring.
+class DriverCore(SafetyStates):
+    """The driver's state machine; see the module docstring. Activation and the latches
+    are :class:`pneumatic_plant.driver_safety.SafetyStates`; the counters and the
+    diagnostics report are :mod:`pneumatic_plant.driver_diagnostics`.
 
     :param settings: :class:`DriverSettings`.
     :param send: ``send(bytes)``, the transport towards the device.
     """
 
-    def __init__(self, settings, send):
+    def __init__(self, settings: DriverSettings, send: Callable[[bytes], Any]) -> None:
         self.settings = settings
         self._send = send
         self.counters = DriverCounters()
         self.guard = CommandGuard(settings.voltage_limit, settings.command_timeout)
         self.velocity = VelocityEstimator(settings.velocity_filter_cutoff, 'velocity_filter_cutoff')
         self.stream = 'waiting'        # waiting (no frame yet) | running | stale
-        self.active = False            # the valve may be driven (lifecycle state active)
-        self.estopped = False
-        self.fault = None              # latched fault (text) or None
+        self._init_safety()
         self.last_sample = None
         self.output_voltage = 0.0      # what the last frame sent told the valve, V
         self.output_enabled = False
@@ -125,14 +103,14 @@ class DriverCore:
         self._last_echo = None
         self._answered_stamp = None
 
-    def apply_settings(self, settings):
+    def apply_settings(self, settings: DriverSettings) -> None:
         """Take runtime-changed settings (addresses excepted: the node keeps those)."""
         self.settings = settings
         self.guard.voltage_max = settings.voltage_limit
         self.guard.timeout = settings.command_timeout
         self.velocity.set_cutoff(settings.velocity_filter_cutoff)
 
-    def link_opened(self):
+    def link_opened(self) -> None:
         """Forget the sensor stream of an earlier link (the node's configure): the stream
         waits for its first frame again. Latches and counters are kept."""
         self.stream = 'waiting'
@@ -143,13 +121,18 @@ class DriverCore:
         self.last_sample = None
         self.velocity.reset()
 
-    def take_events(self):
+    @property
+    def last_valid_ns(self) -> int | None:
+        """When the last valid sensor frame arrived (monotonic ns), or None."""
+        return self._last_valid_ns
+
+    def take_events(self) -> list[tuple[str, str]]:
         """[(level, text)] of what happened since the last call ('info'|'warn'|'error')."""
         events, self._events = self._events, []
         return events
 
     # -- sensor frames -----------------------------------------------------------------
-    def on_datagram(self, data, now_ns, stamp_ns):
+    def on_datagram(self, data: bytes, now_ns: int, stamp_ns: int) -> Sample | None:
         """Handle one datagram from the device, received at ``now_ns`` (monotonic).
 
         Returns the :class:`Sample` to publish, stamped ``stamp_ns`` (moved 1 ns past the
@@ -184,7 +167,7 @@ class DriverCore:
         self._answer(frame.sequence, now_ns)
         return sample
 
-    def _calibrate(self, frame, stamp_ns):
+    def _calibrate(self, frame: protocol.SensorFrame, stamp_ns: int) -> Sample | None:
         s, cal = self.settings, self.settings.calibration
         position = cal.position.to_physical(frame.position_raw)
         p1 = cal.pressure_1.to_physical(frame.pressure_1_raw)
@@ -261,7 +244,7 @@ class DriverCore:
             self.counters.soft_limit_cuts += 1
             self._send_frame(0.0, True, sensor_sequence, now_ns, 'limit')
 
-    def drives_into_stop(self, voltage):
+    def drives_into_stop(self, voltage: float) -> bool:
         """True if ``voltage`` pushes further into an end stop beyond a soft limit."""
         if self.last_sample is None:
             return False
@@ -270,7 +253,7 @@ class DriverCore:
         return (voltage > 0.0 and y >= upper) or (voltage < 0.0 and y <= lower)
 
     # -- commands --------------------------------------------------------------------
-    def on_command(self, voltage, stamp_ns, now_ns):
+    def on_command(self, voltage: float, stamp_ns: int, now_ns: int) -> float | None:
         """A valve command (V) answering the sample stamped ``stamp_ns``, received at
         ``now_ns``. Returns the voltage sent to the device, or None if dropped."""
         c = self.counters
@@ -312,7 +295,7 @@ class DriverCore:
             self._sent.popitem(last=False)
 
     # -- time ------------------------------------------------------------------------
-    def poll(self, now_ns):
+    def poll(self, now_ns: int) -> None:
         """Check the sensor stream at ``now_ns``; call at least every few ms."""
         s = self.settings
         if self.stream == 'running' and now_ns - self._last_valid_ns > s.stale_timeout * 1e9:
@@ -331,158 +314,15 @@ class DriverCore:
         sequence = self.last_sample.sequence if self.last_sample else 0
         self._send_frame(0.0, False, sequence, now_ns, 'safe')
 
-    def release(self, now_ns):
+    def release(self, now_ns: int) -> None:
         """Leave the device safe (0 V, output disabled), for example at shutdown."""
         self._send_safe(now_ns)
 
-    @property
-    def holding(self):
-        """True while the valve is held at 0 V with ENABLE clear (inactive or latched)."""
-        return not self.active or self.estopped or bool(self.fault)
-
-    # -- lifecycle -------------------------------------------------------------------
-    def activate(self, now_ns):
-        """Allow the valve to be driven: the operator's explicit start.
-
-        Refused while the e-stop is latched (only :meth:`reset_estop` clears it) or when no
-        valid sensor frame arrived within ``stale_timeout``; a latched fault is cleared, as
-        by :meth:`reset_estop`. Returns (success, message). Until the first command the
-        device gets 0 V, enabled (the keep-alive)."""
-        if self.estopped:
-            return False, 'activate refused: e-stop latched; call reset_estop first'
-        if not self.fresh(now_ns):
-            return False, ('activate refused: no valid sensor frame for more than '
-                           f'{self.settings.stale_timeout:g} s; restore the device link first')
-        cleared = f' (cleared: {self.fault})' if self.fault else ''
-        self.active = True
-        self.fault = None
-        self.guard.reset()
-        self._last_forwarded_ns = None
-        message = f'active: valve commands are forwarded{cleared}'
-        self._event('info', message)
-        return True, message
-
-    def deactivate(self, now_ns):
-        """Hold the valve at 0 V with ENABLE clear, now and for every later sample, until
-        :meth:`activate`. Returns (True, message)."""
-        self.active = False
-        self._send_safe(now_ns)
-        message = 'inactive: valve at 0 V, output disabled until activate'
-        self._event('info', message)
-        return True, message
-
-    def fail(self, reason, now_ns):
-        """Latch a fault of the driver itself (``reason``): 0 V, output disabled, until
-        :meth:`reset_estop`."""
-        self.fault = self.fault or reason
-        self._send_safe(now_ns)
-        self._event('error', f'{reason}: valve at 0 V, output disabled (latched)')
-
-    def fresh(self, now_ns):
-        """True if a valid sensor frame arrived within ``stale_timeout``."""
-        return self._last_valid_ns is not None and \
-            now_ns - self._last_valid_ns <= self.settings.stale_timeout * 1e9
-
-    # -- e-stop ----------------------------------------------------------------------
-    def estop(self, now_ns):
-        """Latch the e-stop: 0 V, output disabled, now and for every later sample."""
-        self.estopped = True
-        self.counters.estops += 1
-        self._send_safe(now_ns)
-        message = 'e-stop latched: valve at 0 V, output disabled until reset_estop'
-        self._event('warn', message)
-        return True, message
-
-    def reset_estop(self, now_ns):
-        """Clear the e-stop and a latched fault, if the sensor stream is fresh.
-
-        Returns (success, message)."""
-        if not self.estopped and not self.fault:
-            return True, 'nothing latched'
-        if not self.fresh(now_ns):
-            return False, ('refused: no valid sensor frame for more than '
-                           f'{self.settings.stale_timeout:g} s; restore the device link first')
-        cleared = ', '.join(filter(None, ('e-stop' if self.estopped else '', self.fault)))
-        self.estopped, self.fault = False, None
-        self.guard.reset()
-        self._last_forwarded_ns = None
-        message = (f'reset ({cleared}): commands are forwarded again' if self.active else
-                   f'reset ({cleared}): the valve stays disabled until activate')
-        self._event('info', message)
-        return True, message
-
-    def _event(self, level, text):
+    def _event(self, level: str, text: str) -> None:
         self._events.append((level, text))
 
     # -- diagnostics -----------------------------------------------------------------
-    def diagnostics(self, now_ns):
-        """(level, message, {key: value}) with level 'ok' | 'warn' | 'error'."""
-        c, g = self.counters, self.guard.counters
-        status = protocol.SensorStatus
-        rejected = sum(c.frames_rejected.values()) + c.frames_repeated + c.frames_old + \
-            c.frames_sensor_fault + c.frames_out_of_range
-        problems, level = [], 'ok'
-        if self.fault:
-            problems.append(f'fault latched: {self.fault}')
-            level = 'error'
-        if self.stream == 'stale':
-            problems.append('no valid sensor frames')
-            level = 'error'
-        if self.estopped:
-            problems.append('e-stop latched')
-        if not self.active:
-            problems.append('inactive (valve disabled until activate)')
-        if self.stream == 'waiting':
-            problems.append('waiting for the device')
-        if self.device_status & status.WATCHDOG_TRIPPED and self.stream == 'running':
-            problems.append('device watchdog tripped')
-        if rejected:
-            problems.append(f'{rejected} sensor frames rejected')
-        if g.nonfinite or c.unmatched_commands or c.stale_commands:
-            problems.append('commands dropped')
-        if problems and level == 'ok':
-            level = 'warn'
-        echo, intervals = self.echo_latency.summary(), self.frame_intervals.summary()
-        last = self.last_sample
-        values = {
-            'stream': self.stream,
-            'active': self.active,
-            'estop': self.estopped,
-            'fault': self.fault or '',
-            'last_frame_age_s': ((now_ns - self._last_valid_ns) * 1e-9
-                                 if self._last_valid_ns is not None else float('nan')),
-            'frames_received': c.frames_received,
-            'frames_published': c.frames_published,
-            **{f'frames_bad_{kind}': n for kind, n in c.frames_rejected.items()},
-            'frames_repeated': c.frames_repeated,
-            'frames_old': c.frames_old,
-            'frames_lost': c.frames_lost,
-            'frames_sensor_fault': c.frames_sensor_fault,
-            'frames_out_of_range': c.frames_out_of_range,
-            'commands_received': c.commands_received,
-            'unmatched_commands': c.unmatched_commands,
-            'stale_commands': c.stale_commands,
-            'late_commands': c.late_commands,
-            'commands_nonfinite': g.nonfinite,
-            'commands_clamped': g.clamped,
-            'commands_blocked': c.commands_blocked,
-            'command_timeouts': g.timeouts,
-            'soft_limit_cuts': c.soft_limit_cuts,
-            'stale_events': c.stale_events,
-            'estops': c.estops,
-            **{f'sent_{kind}': n for kind, n in c.frames_sent.items()},
-            'output_voltage': self.output_voltage,
-            'output_enabled': self.output_enabled,
-            'device_voltage': self.device_voltage,
-            'device_enabled': bool(self.device_status & status.ENABLED),
-            'device_watchdog_tripped': bool(self.device_status & status.WATCHDOG_TRIPPED),
-            'device_watchdog_trips': c.device_watchdog_trips,
-            'device_time_s': last.device_time_us * 1e-6 if last else float('nan'),
-            'velocity_source': ('device' if last and last.velocity_measured else 'estimated'),
-            'command_echo_p50_s': echo['p50'],
-            'command_echo_p99_s': echo['p99'],
-            'frame_interval_p50_s': intervals['p50'],
-            'frame_interval_p99_s': intervals['p99'],
-            'frame_interval_max_s': intervals['max'],
-        }
-        return level, '; '.join(problems) or 'ok', values
+    def diagnostics(self, now_ns: int) -> tuple[str, str, dict[str, Any]]:
+        """(level, message, {key: value}) with level 'ok' | 'warn' | 'error'
+        (:func:`pneumatic_plant.driver_diagnostics.report`)."""
+        return report(self, now_ns)

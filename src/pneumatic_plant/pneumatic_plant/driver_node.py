@@ -30,22 +30,21 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from . import cdr, diagnostics, interfaces
-from .driver import DriverCore, DriverSettings
-from .node_logging import log
-from .node_support import ParameterBinding, run, running
-from .realtime import (REALTIME_PARAMETERS, apply_realtime_settings,
-                       prefer_asynchronous_publication, realtime_settings)
-from .params import ConfigError
+from pneumatic_common import cdr, contract, diagnostics
+from pneumatic_common.node_logging import log
+from pneumatic_common.node_parameters import ParameterBinding
+from pneumatic_common.node_runtime import run, running
+from pneumatic_common.params import ConfigError
+from pneumatic_common.realtime import (apply_realtime_settings, prefer_asynchronous_publication,
+                                       realtime_settings)
+
+from .driver import DriverCore
+from .driver_settings import SCHEMA, DriverSettings
 from .sample_publisher import SamplePublisher
 from .transport import UdpTransport, check_port, resolve_ipv4
 
 GIL_SWITCH_INTERVAL = 1e-4   # s (sys.setswitchinterval): see DriverNode.__init__
 
-
-#: Parameters fixed while the node runs (the socket is bound with them at configure;
-#: autostart acts once, at start).
-NETWORK_PARAMETERS = ('local_address', 'local_port', 'device_address', 'device_port')
 
 _LEVELS = {'ok': diagnostics.OK, 'warn': diagnostics.WARN, 'error': diagnostics.ERROR}
 
@@ -62,8 +61,7 @@ class DriverNode(LifecycleNode):
         super().__init__(self.node_name)
         self.exit_code = 0
         self._binding = ParameterBinding(
-            self, DriverSettings.from_parameters, on_change=self._on_settings,
-            read_only=NETWORK_PARAMETERS + REALTIME_PARAMETERS + ('autostart',))
+            self, DriverSettings.from_parameters, on_change=self._on_settings, schema=SCHEMA)
         settings = self._binding.value
         # Addresses that cannot work stop the node at once, whatever the lifecycle.
         resolve_ipv4(settings.local_address, 'local_address')
@@ -81,14 +79,14 @@ class DriverNode(LifecycleNode):
 
         self.samples = SamplePublisher(self)
         self.diag_pub = self.create_publisher(
-            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
+            diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         # As plant_node's: best effort, raw bytes decoded by cdr.
-        self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(reliable=False, depth=100),
+        self.create_subscription(JointState, contract.COMMAND_TOPIC, self._on_command,
+                                 contract.control_subscriber_qos(reliable=False, depth=100),
                                  raw=True)
         self.malformed_commands = 0     # command bytes that do not decode (dropped)
-        self.create_service(Trigger, interfaces.ESTOP_SERVICE, self._on_estop)
-        self.create_service(Trigger, interfaces.RESET_ESTOP_SERVICE, self._on_reset_estop)
+        self.create_service(Trigger, contract.ESTOP_SERVICE, self._on_estop)
+        self.create_service(Trigger, contract.RESET_ESTOP_SERVICE, self._on_reset_estop)
         self._guard_change_state()
 
         from rclpy.clock import Clock, ClockType
@@ -98,8 +96,8 @@ class DriverNode(LifecycleNode):
         apply_realtime_settings(self, *realtime_settings(values))   # before the thread
         # Two Python threads (the receiver and the executor's): a thread that waits for the
         # GIL gets it when the holder blocks, or after the switch interval, 5 ms by default,
-        # which is five sensor frames. Measured on loopback at 1 kHz: frame gaps up to
-        # 8 ms and 5 ms command timeouts with the default (docs/hardware.md).
+        # which is five sensor frames; the interval must stay well below a frame period
+        # (docs/hardware.md).
         sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         if settings.autostart:
             self._autostart()
@@ -176,7 +174,7 @@ class DriverNode(LifecycleNode):
         local = '%s:%d' % transport.local_address
         self.get_logger().info(
             f'configured: device {device} answers, listening on {local}; publishing '
-            f'{interfaces.STATE_TOPIC}, {", ".join(interfaces.PRESSURE_TOPICS)}; the valve '
+            f'{contract.STATE_TOPIC}, {", ".join(contract.PRESSURE_TOPICS)}; the valve '
             'stays at 0 V, disabled, until activate')
         return SUCCESS
 
@@ -277,7 +275,7 @@ class DriverNode(LifecycleNode):
     # -- topics -> device ------------------------------------------------------------
     def _on_command(self, data):
         try:
-            stamp_ns, voltage = cdr.command_voltage(data, interfaces.VALVE_NAME)
+            stamp_ns, voltage = cdr.command_voltage(data, contract.VALVE_NAME)
         except cdr.CdrError:
             self.malformed_commands += 1
             return
@@ -334,8 +332,8 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None):
-    # As plant_node in realtime: a blocking write must not hold the receiver thread (it
-    # did, for 5-8 ms now and then: frames and commands missed, docs/hardware.md).
+    # As plant_node in realtime: a blocking write must not hold the receiver thread
+    # (docs/hardware.md).
     prefer_asynchronous_publication()
     return run(DriverNode, args)
 

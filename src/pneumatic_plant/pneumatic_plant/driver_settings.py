@@ -1,16 +1,64 @@
-"""The driver's parameters, validated (config/nodes.yaml ``driver_node``, config/axis.yaml).
+"""The driver's parameters, described once (:data:`SCHEMA`) and validated (config/nodes.yaml
+``driver_node``, config/axis.yaml).
 
 :class:`DriverSettings` is built from the node's flat parameter values; a value that cannot
-work raises :class:`pneumatic_plant.params.ConfigError` naming the parameter
+work raises :class:`pneumatic_common.params.ConfigError` naming the parameter
 (docs/hardware.md, "Parameters").
 """
-import math
 from dataclasses import dataclass
 
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
+from pneumatic_common.realtime import NODE_SCHEMA
+
 from . import device_protocol as protocol
-from .device_calibration import SensorCalibration
-from .model import AxisParameters
-from .params import ConfigError, require
+from .device_calibration import CALIBRATION_SCHEMA, SensorCalibration
+from .model import AXIS_SCHEMA, AxisParameters
+
+
+def _finite(name, description, unit, **bounds):
+    return Param(name, 'double', description, unit, finite=True, **bounds)
+
+
+#: driver_node's own parameters (config/nodes.yaml ``driver_node``), then every node's, the
+#: sensor calibration ``calibration.*`` (:data:`CALIBRATION_SCHEMA`, validated by
+#: :class:`SensorCalibration`) and the axis (:data:`pneumatic_plant.model.AXIS_SCHEMA`).
+SCHEMA = Schema(
+    Param('local_address', 'string', "this computer's address on the rig network (bound)",
+          read_only=True),
+    Param('local_port', 'int', 'UDP port the device sends its sensor frames to; 0 = any',
+          bounds=(0, 65535), read_only=True),
+    Param('device_address', 'string', 'address of the I/O board', read_only=True),
+    Param('device_port', 'int', 'UDP port the I/O board listens on (and sends from)',
+          bounds=(1, 65535), read_only=True),
+    _finite('position_range_margin', 'how far beyond [0, model.stroke] a position reading '
+            'is still valid', 'm', gt_eq=0.0),
+    _finite('pressure_range_min', 'pressure readings below are faults; at most '
+            'model.atmospheric_pressure', 'Pa (absolute)', gt_eq=0.0),
+    _finite('pressure_range_max', 'pressure readings above are faults; at least '
+            'model.supply_pressure', 'Pa (absolute)'),
+    _finite('velocity_range_max', 'a measured |velocity| above this is a fault', 'm/s',
+            gt=0.0),
+    _finite('soft_limit_margin', 'distance from each end stop beyond which commands further '
+            'into the stop become 0 V; below model.stroke / 2', 'm', gt_eq=0.0),
+    _finite('valve_voltage_limit', 'largest |command| forwarded to the valve; 0 = '
+            'valve.voltage_max', 'V', gt_eq=0.0),
+    _finite('velocity_filter_cutoff', 'cutoff of the velocity estimate when the device '
+            'sends none', 'Hz', gt=0.0),
+    _finite('command_timeout', 'time without a command (or a command this late) -> 0 V',
+            's', gt=0.0),
+    _finite('stale_timeout', 'time without a valid sensor frame -> 0 V, output off, '
+            'latched; at least command_timeout', 's', gt=0.0),
+    _finite('safe_frame_period', 'time between 0 V frames while the sensor stream is stale',
+            's', gt=0.0),
+    _finite('diagnostics_period', 'time between /diagnostics messages', 's', gt=0.0),
+    _finite('configure_timeout', 'time configure waits for the first valid sensor frame',
+            's', gt=0.0),
+    Param('autostart', 'bool', 'configure and activate at start (the simulated path; keep '
+          'false on a rig)', read_only=True),
+) + NODE_SCHEMA
+DRIVER_PARAMETERS = tuple(n for n in SCHEMA.names() if n not in NODE_SCHEMA)
+SCHEMA = SCHEMA + CALIBRATION_SCHEMA + AXIS_SCHEMA
 
 @dataclass(frozen=True)
 class DriverSettings:
@@ -39,42 +87,18 @@ class DriverSettings:
     @classmethod
     def from_parameters(cls, values):
         axis = AxisParameters.from_parameters(values)
-        settings = cls(
-            axis=axis,
-            calibration=SensorCalibration.from_parameters(values, axis),
-            local_address=require(values, 'local_address', str),
-            local_port=require(values, 'local_port', int),
-            device_address=require(values, 'device_address', str),
-            device_port=require(values, 'device_port', int),
-            autostart=require(values, 'autostart', bool),
-            **{name: require(values, name) for name in (
-                'position_range_margin', 'pressure_range_min', 'pressure_range_max',
-                'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
-                'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
-                'safe_frame_period', 'diagnostics_period', 'configure_timeout')})
+        checked = SCHEMA.validate(values, DRIVER_PARAMETERS)
+        settings = cls(axis=axis, calibration=SensorCalibration.from_parameters(values, axis),
+                       **checked)
         settings.validate()
         return settings
 
     def validate(self):
+        """The rules between parameters (each value alone is :data:`SCHEMA`'s)."""
         def bad(name, why):
             raise ConfigError(f'parameter "{name}" = {getattr(self, name)!r}: {why}')
 
-        for name in ('position_range_margin', 'pressure_range_min', 'pressure_range_max',
-                     'velocity_range_max', 'soft_limit_margin', 'valve_voltage_limit',
-                     'velocity_filter_cutoff', 'command_timeout', 'stale_timeout',
-                     'safe_frame_period', 'diagnostics_period', 'configure_timeout'):
-            if not math.isfinite(getattr(self, name)):
-                bad(name, 'must be finite')
-        for name in ('velocity_range_max', 'velocity_filter_cutoff', 'command_timeout',
-                     'stale_timeout', 'safe_frame_period', 'diagnostics_period',
-                     'configure_timeout'):
-            if getattr(self, name) <= 0.0:
-                bad(name, 'must be > 0')
         axis = self.axis
-        if self.position_range_margin < 0.0:
-            bad('position_range_margin', 'must be >= 0 m')
-        if self.pressure_range_min < 0.0:
-            bad('pressure_range_min', 'must be >= 0 Pa (pressures are absolute)')
         if self.pressure_range_min > axis.atmospheric_pressure:
             bad('pressure_range_min', f'must be <= model.atmospheric_pressure '
                                       f'({axis.atmospheric_pressure:g} Pa), or normal '
@@ -83,10 +107,10 @@ class DriverSettings:
             bad('pressure_range_max', f'must be >= model.supply_pressure '
                                       f'({axis.supply_pressure:g} Pa), or normal readings '
                                       'are rejected')
-        if not 0.0 <= self.soft_limit_margin < axis.stroke / 2.0:
+        if not self.soft_limit_margin < axis.stroke / 2.0:
             bad('soft_limit_margin', f'must lie in [0, model.stroke / 2) = '
                                      f'[0, {axis.stroke / 2.0:g}) m')
-        if not 0.0 <= self.valve_voltage_limit <= axis.voltage_max:
+        if not self.valve_voltage_limit <= axis.voltage_max:
             bad('valve_voltage_limit', f'must lie in [0, valve.voltage_max] = '
                                        f'[0, {axis.voltage_max:g}] V (0 = valve.voltage_max)')
         if self.voltage_limit > protocol.MILLIVOLT_FIELD_LIMIT:

@@ -3,7 +3,7 @@
 State ``x = (y, dy, p1, p2)`` (eq. 1): piston position in m, velocity in m/s, and the
 absolute pressures of chambers 1 and 2 in Pa. Input: the valve voltage in V, mapped to
 the paper's control signal ``u`` (an effective sonic conductance, m^3/(s Pa)) by
-``u = C_max * V / voltage_max`` (:func:`voltage_to_conductance`).
+``u = C_max * V / voltage_max`` (:class:`Valve`, ``AxisParameters.valve``).
 
     dy/dt  = dy                                                              (2)
     d2y/dt2 = (A1 p1 - A2 p2 - (A1 - A2) p_atm - F_fric(dy) + F_stop(y, dy)) / M   (3)
@@ -18,9 +18,11 @@ docs/model.md gives each interpretation of the printed equations.
 """
 import math
 from dataclasses import dataclass, fields
+from functools import cached_property
 from typing import NamedTuple
 
-from .params import ConfigError, require
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError, require
 
 #: Field name -> ROS parameter name, for every physical parameter (config/axis.yaml).
 PARAMETER_NAMES = {}
@@ -67,7 +69,9 @@ class AxisParameters:
         return params
 
     def validate(self):
-        """Raise ConfigError naming the first parameter outside its physical range."""
+        """Raise ConfigError naming the first parameter outside its physical range: every
+        value finite, then each value's own range (:data:`AXIS_SCHEMA`), then the rules
+        between values."""
         def bad(field, why):
             value = getattr(self, field)
             raise ConfigError(f'parameter "{PARAMETER_NAMES[field]}" = {value!r}: {why}')
@@ -75,21 +79,8 @@ class AxisParameters:
         for f in fields(self):
             if not math.isfinite(getattr(self, f.name)):
                 bad(f.name, 'must be finite')
-        for name in ('piston_area_1', 'piston_area_2', 'mass', 'atmospheric_pressure',
-                     'dead_volume_1', 'dead_volume_2', 'stroke', 'gas_constant',
-                     'temperature', 'air_density', 'supply_pressure', 'end_stop_stiffness',
-                     'end_stop_damping_depth', 'voltage_max', 'conductance_max',
-                     'friction_smoothing_velocity', 'stribeck_velocity'):
-            if getattr(self, name) <= 0.0:
-                bad(name, 'must be > 0')
-        for name in ('viscous_friction', 'coulomb_friction', 'stribeck_friction',
-                     'end_stop_damping'):
-            if getattr(self, name) < 0.0:
-                bad(name, 'must be >= 0')
-        if self.adiabatic_index < 1.0:
-            bad('adiabatic_index', 'must be >= 1')
-        if not 0.0 < self.critical_pressure_ratio < 1.0:
-            bad('critical_pressure_ratio', 'must be in (0, 1)')
+        for f in fields(self):
+            AXIS_SCHEMA[PARAMETER_NAMES[f.name]].check(getattr(self, f.name))
         if not self.critical_pressure_ratio < self.laminar_pressure_ratio < 1.0:
             bad('laminar_pressure_ratio', 'must be in (critical_pressure_ratio, 1)')
         if self.supply_pressure <= self.atmospheric_pressure:
@@ -107,6 +98,11 @@ class AxisParameters:
         return (self.initial_position, self.initial_velocity,
                 self.initial_pressure_1, self.initial_pressure_2)
 
+    @cached_property
+    def valve(self) -> 'Valve':
+        """The :class:`Valve` of these parameters (valve.voltage_max, valve.conductance_max)."""
+        return Valve(self.voltage_max, self.conductance_max)
+
 
 for _name in (f.name for f in fields(AxisParameters)):
     PARAMETER_NAMES[_name] = ('valve.' if _name in ('voltage_max', 'conductance_max')
@@ -114,14 +110,99 @@ for _name in (f.name for f in fields(AxisParameters)):
 del _name
 
 
+def _axis(name, description, unit='', **bounds):
+    return Param(name, 'double', description, unit, **bounds)
+
+
+#: The axis parameters (config/axis.yaml), described once: every node that declares the
+#: axis (plant, driver, device emulator, controllers, evaluator) declares them with these
+#: descriptors. Each value must also be finite (checked first, :meth:`AxisParameters.validate`)
+#: and obey the rules between values written there (p_atm < p_s, A2 <= A1, the initial
+#: state inside the stroke and the pressure range, b < laminar ratio). A running node takes
+#: a change of any of them: the plant from its next step, the driver, controllers and laws
+#: rebuilt from the whole set (the evaluator keeps valve.* read-only: the bag records them).
+AXIS_SCHEMA = Schema(
+    _axis('model.piston_area_1', 'A1, piston area of chamber 1', 'm^2', gt=0.0),
+    _axis('model.piston_area_2', 'A2, piston area of chamber 2 (rod side); at most A1',
+          'm^2', gt=0.0),
+    _axis('model.mass', 'M, moving mass', 'kg', gt=0.0),
+    _axis('model.atmospheric_pressure', 'p_atm, atmospheric pressure (absolute)', 'Pa',
+          gt=0.0),
+    _axis('model.viscous_friction', 'B, viscous friction coefficient (F = B dy)', 'N s/m',
+          gt_eq=0.0),
+    _axis('model.coulomb_friction', 'Coulomb friction force; 0 = off', 'N', gt_eq=0.0),
+    _axis('model.stribeck_friction', 'Stribeck breakaway force above Coulomb; 0 = off', 'N',
+          gt_eq=0.0),
+    _axis('model.stribeck_velocity', 'Stribeck velocity', 'm/s', gt=0.0),
+    _axis('model.friction_smoothing_velocity', 'tanh width that smooths sign(dy) of the '
+          'Coulomb and Stribeck terms', 'm/s', gt=0.0),
+    _axis('model.adiabatic_index', 'gamma, ratio of specific heats (1 = isothermal)',
+          gt_eq=1.0),
+    _axis('model.dead_volume_1', 'V10, dead volume of chamber 1, tubes included', 'm^3',
+          gt=0.0),
+    _axis('model.dead_volume_2', 'V20, dead volume of chamber 2, tubes included', 'm^3',
+          gt=0.0),
+    _axis('model.stroke', 'L, cylinder stroke', 'm', gt=0.0),
+    _axis('model.gas_constant', 'R, specific gas constant of air', 'J/(kg K)', gt=0.0),
+    _axis('model.temperature', 'T, air temperature', 'K', gt=0.0),
+    _axis('model.air_density', 'rho0, air density at the reference conditions of the '
+          'valve\'s conductance', 'kg/m^3', gt=0.0),
+    _axis('model.supply_pressure', 'p_s, supply pressure (absolute); above p_atm', 'Pa',
+          gt=0.0),
+    _axis('model.critical_pressure_ratio', 'b, ISO 6358 critical pressure ratio', gt=0.0,
+          lt=1.0),
+    _axis('model.laminar_pressure_ratio', 'pressure ratio above which the flow is linear '
+          '(laminar); between b and 1', gt=0.0, lt=1.0),
+    _axis('model.end_stop_stiffness', 'contact stiffness of the end stops at y = 0 and '
+          'y = L', 'N/m', gt=0.0),
+    _axis('model.end_stop_damping', 'contact damping of the end stops', 'N s/m', gt_eq=0.0),
+    _axis('model.end_stop_damping_depth', 'penetration over which the end-stop damping '
+          'ramps in', 'm', gt=0.0),
+    _axis('model.initial_position', 'piston position at the start and after a reset; in '
+          '[0, L]', 'm', gt_eq=0.0),
+    _axis('model.initial_velocity', 'piston velocity at the start and after a reset', 'm/s'),
+    _axis('model.initial_pressure_1', 'chamber 1 pressure (absolute) at the start and after '
+          'a reset; in [p_atm, p_s]', 'Pa', gt=0.0),
+    _axis('model.initial_pressure_2', 'chamber 2 pressure (absolute) at the start and after '
+          'a reset; in [p_atm, p_s]', 'Pa', gt=0.0),
+    _axis('valve.voltage_max', 'the valve\'s command range is [-voltage_max, voltage_max]',
+          'V', gt=0.0),
+    _axis('valve.conductance_max', 'C_max, the paper\'s u (sonic conductance) at '
+          '+voltage_max', 'm^3/(s Pa)', gt=0.0),
+)
+
+
+@dataclass(frozen=True)
+class Valve:
+    """The proportional valve's map between its voltage and the paper's control signal u.
+
+    u = C_max * V / voltage_max: an effective sonic conductance in m^3/(s Pa), signed
+    (u > 0 connects chamber 1 to supply). Every voltage <-> u conversion of the suite goes
+    through one of these, built from the parameter set (:attr:`AxisParameters.valve`, or
+    a bag's own metadata offline). Works on floats and numpy arrays alike; no clamping.
+    """
+
+    voltage_max: float          # V: the valve's range is [-voltage_max, voltage_max]
+    conductance_max: float      # C_max, m^3/(s Pa): u at +voltage_max
+
+    def conductance(self, voltage):
+        """u (m^3/(s Pa)) for a valve voltage (V): C_max * V / voltage_max."""
+        return self.conductance_max * voltage / self.voltage_max
+
+    def voltage(self, conductance):
+        """The valve voltage (V) giving u = ``conductance`` (m^3/(s Pa)):
+        u * voltage_max / C_max (the inverse of :meth:`conductance`)."""
+        return conductance * self.voltage_max / self.conductance_max
+
+
 def voltage_to_conductance(params, voltage):
-    """The paper's u (m^3/(s Pa)) for a valve voltage (V): u = C_max * V / voltage_max."""
-    return params.conductance_max * voltage / params.voltage_max
+    """The paper's u (m^3/(s Pa)) for a valve voltage (V): ``params.valve.conductance``."""
+    return params.valve.conductance(voltage)
 
 
 def conductance_to_voltage(params, conductance):
-    """Inverse of :func:`voltage_to_conductance` (no clamping)."""
-    return conductance * params.voltage_max / params.conductance_max
+    """Inverse of :func:`voltage_to_conductance` (no clamping): ``params.valve.voltage``."""
+    return params.valve.voltage(conductance)
 
 
 def flow_function(ratio, b, laminar_ratio):

@@ -13,7 +13,7 @@ Clock modes (parameter ``clock_mode``):
   command is taken only if its stamp is one of the last ``PUBLISHED_AT_KEPT`` samples
   published (else ``unmatched_commands``) and it arrives within ``command_timeout`` of
   that sample's publication (else ``stale_commands``). /diagnostics carries,
-  besides counters, whole-run histograms (1 us bins) of |tick interval - period| and of
+  besides counters, whole-run microsecond histograms of |tick interval - period| and of
   the loop latency (sample k published -> command k received), which ``bench`` differences
   over its window (docs/performance.md).
 * ``lockstep``: deterministic simulated time from 0. The plant publishes ``/clock`` and
@@ -30,14 +30,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from . import cdr, diagnostics, interfaces
+from pneumatic_common import cdr, cdr_encode, contract, diagnostics
+from pneumatic_common.node_parameters import ParameterBinding, configured_value
+from pneumatic_common.node_runtime import run, running, spin
+from pneumatic_common.realtime import apply_realtime_settings, prefer_asynchronous_publication
+
 from .command_guard import CommandGuard
-from .loop_stats import MicrosecondHistogram, PeriodStats
-from .node_support import ParameterBinding, run, running, spin
-from .params import ConfigError, load_parameters
-from .plant_settings import PlantSettings
-from .realtime import (LATE_COMMAND_SHARE_LIMIT, REALTIME_PARAMETERS, apply_realtime_settings,
-                       prefer_asynchronous_publication)
+from .plant_settings import SCHEMA, PlantSettings
+from .realtime_loop import LoopTiming, OverloadCheck, wait_for_deadline
 from .sample_publisher import SamplePublisher
 from .simulator import Simulator
 
@@ -58,10 +58,7 @@ class PlantNode(Node):
         super().__init__(self.node_name)
         self.exit_code = 0
         self._binding = ParameterBinding(self, PlantSettings.from_parameters,
-                                         on_change=self._on_settings, read_only=(
-                                             'rate_hz', 'clock_mode', 'realtime_loop',
-                                             'executor', 'deadline_spin_margin',
-                                             'deadline_busy_wait', *REALTIME_PARAMETERS))
+                                         on_change=self._on_settings, schema=SCHEMA)
         settings = self._binding.value
         self.settings = settings
         self.lockstep = settings.clock_mode == 'lockstep'
@@ -71,21 +68,21 @@ class PlantNode(Node):
 
         self.samples = SamplePublisher(self)
         self.diag_pub = self.create_publisher(
-            diagnostics.DiagnosticArray, interfaces.DIAGNOSTICS_TOPIC, 10)
-        self.clock_pub = (self.create_publisher(Clock, interfaces.CLOCK_TOPIC,
-                                                interfaces.clock_publisher_qos())
+            diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
+        self.clock_pub = (self.create_publisher(Clock, contract.CLOCK_TOPIC,
+                                                contract.clock_publisher_qos())
                           if self.lockstep else None)
         # Deep enough that a burst from a controller catching up is counted, not lost; raw
         # bytes, decoded by cdr (a fraction of rclpy's cost for message objects). Realtime:
         # best effort, no acknowledgements on the loop's path (a lost command is a late
-        # one). Lockstep: reliable, because a lost command would be answered 50 ms later by
-        # the controller's stale-timeout 0 V, stamped with that very sample: a wrong
-        # command, seen once in a bench run with best effort (I(e,u) 2.09e-3, not 2.60e-3).
-        self.create_subscription(JointState, interfaces.COMMAND_TOPIC, self._on_command,
-                                 interfaces.control_subscriber_qos(reliable=self.lockstep,
+        # one). Lockstep: reliable, because a lost command would be answered by the
+        # controller's stale-timeout 0 V, stamped with that very sample: a wrong command in a
+        # trial that must be deterministic (docs/performance.md).
+        self.create_subscription(JointState, contract.COMMAND_TOPIC, self._on_command,
+                                 contract.control_subscriber_qos(reliable=self.lockstep,
                                                                    depth=100),
                                  raw=True)
-        self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
+        self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
 
         self.sample_index = 0           # k of the last published sample
         self.sample_stamp_ns = None     # its stamp
@@ -98,16 +95,11 @@ class PlantNode(Node):
         self.stale_commands = 0         # realtime: its sample published > command_timeout ago
         self.malformed_commands = 0     # command bytes that do not decode (dropped)
         self.missed_periods = 0
-        self._last_report_counts = (0, 0, 0, 0, 0)   # what _overload_since_last_report compares
+        self._overload = OverloadCheck()
         self.resends = 0
         self._answered_stamp = None     # stamp of the latest command received
-        self.periods = PeriodStats()        # realtime: s between ticks
-        self.latencies = PeriodStats()      # realtime: s from publishing sample k to its command
-        self.long_periods = 0               # realtime: ticks more than 2 periods apart
-        self.period_deviation = MicrosecondHistogram()   # |tick interval - period|
-        self.latency_histogram = MicrosecondHistogram()  # sample k published -> command k
+        self.timing = LoopTiming(self.period_ns)    # realtime: tick intervals, latencies
         self._published_at = {}             # stamp -> monotonic ns when it was published
-        self._last_tick_ns = None
 
         # The deadline loop publishes /diagnostics itself, right after a sample, where it
         # has a whole period to spare; otherwise a wall-clock timer does.
@@ -128,7 +120,7 @@ class PlantNode(Node):
                 self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
         self.get_logger().info(
             f'{settings.clock_mode} at {settings.rate_hz:g} Hz; publishing '
-            f'{interfaces.STATE_TOPIC}, {", ".join(interfaces.PRESSURE_TOPICS)}')
+            f'{contract.STATE_TOPIC}, {", ".join(contract.PRESSURE_TOPICS)}')
 
     # -- parameters ------------------------------------------------------------------
     def _on_settings(self, settings):
@@ -145,7 +137,7 @@ class PlantNode(Node):
     def _publish_sample(self, index, stamp_ns):
         y, velocity, p1, p2 = self.sim.state
         if self.clock_pub is not None:
-            self.clock_pub.publish(cdr.encode_clock(stamp_ns))
+            self.clock_pub.publish(cdr_encode.encode_clock(stamp_ns))
         self.samples.publish(stamp_ns, y, velocity, self.sim.net_force(), p1, p2)
         self.sample_index, self.sample_stamp_ns = index, stamp_ns
         self.samples_published += 1
@@ -177,10 +169,9 @@ class PlantNode(Node):
     def spin(self, executor):
         """The node's loop. Realtime with ``realtime_loop: deadline``: serve callbacks until
         ``deadline_spin_margin`` before each absolute deadline t0 + k * period (monotonic
-        clock), sleep through the margin up to ``deadline_busy_wait`` before the deadline
-        (a sleep wakes ~13 us late at p50, ~50 us at p99 here; the executor's wait ~100 us at
-        p99, hence the margin), poll the rest, then advance; otherwise the executor's own
-        spin.
+        clock), sleep through the margin up to ``deadline_busy_wait`` before the deadline,
+        poll the rest (:func:`pneumatic_plant.realtime_loop.wait_for_deadline`), then
+        advance; otherwise the executor's own spin.
 
         Realtime: time starts, and sample 0 goes out, when the loop starts (not at
         construction: a command answering a sample published before the loop could
@@ -195,18 +186,11 @@ class PlantNode(Node):
         period, margin = self.period_ns, int(self.settings.deadline_spin_margin * 1e9)
         busy_wait = int(self.settings.deadline_busy_wait * 1e9)
         deadline = self._t0_mono + period
-        monotonic_ns, sleep = time.monotonic_ns, time.sleep
         next_diagnostics, stages = self._t0_mono, None
         while running(self.context):
-            remaining = deadline - monotonic_ns()
-            if remaining > margin:
-                executor.spin_once(timeout_sec=(remaining - margin) * 1e-9)
+            now = wait_for_deadline(executor, deadline, margin, busy_wait)
+            if now is None:
                 continue
-            if remaining > busy_wait:
-                sleep((remaining - busy_wait) * 1e-9)
-            while monotonic_ns() < deadline:
-                pass
-            now = monotonic_ns()
             self._advance_realtime(now)
             deadline = self._t0_mono + (self.sample_index + 1) * period
             if stages is None and now >= next_diagnostics:
@@ -222,13 +206,7 @@ class PlantNode(Node):
     def _advance_realtime(self, now_mono):
         """Advance the model to the last period boundary before ``now_mono`` and publish
         that sample; periods in between are skipped (counted), not published."""
-        if self._last_tick_ns is not None:
-            interval = now_mono - self._last_tick_ns
-            self.periods.add(interval * 1e-9)
-            self.period_deviation.add_ns(abs(interval - self.period_ns))
-            if interval > 2 * self.period_ns:
-                self.long_periods += 1
-        self._last_tick_ns = now_mono
+        self.timing.tick(now_mono)
         index = (now_mono - self._t0_mono) // self.period_ns
         if index <= self.sample_index:
             return
@@ -256,9 +234,9 @@ class PlantNode(Node):
         """Start once ``lockstep_subscribers`` nodes subscribe to each sample topic and a
         controller publishes commands, so that sample 0 reaches everyone."""
         needed = self.settings.lockstep_subscribers
-        topics = (interfaces.STATE_TOPIC, *interfaces.PRESSURE_TOPICS)
+        topics = (contract.STATE_TOPIC, *contract.PRESSURE_TOPICS)
         if self._started or any(self.count_subscribers(t) < needed for t in topics) or \
-                (needed and not self.count_publishers(interfaces.COMMAND_TOPIC)):
+                (needed and not self.count_publishers(contract.COMMAND_TOPIC)):
             return
         self._started = True
         self._start_timer.cancel()
@@ -290,7 +268,7 @@ class PlantNode(Node):
     # -- commands and services -------------------------------------------------------
     def _on_command(self, data):
         try:
-            stamp_ns, voltage = cdr.command_voltage(data, interfaces.VALVE_NAME)
+            stamp_ns, voltage = cdr.command_voltage(data, contract.VALVE_NAME)
         except cdr.CdrError:
             self.malformed_commands += 1     # no stamp to match: dropped
             return
@@ -309,8 +287,7 @@ class PlantNode(Node):
             if published is None:
                 self.unmatched_commands += 1
                 return
-            self.latencies.add((now_mono - published) * 1e-9)
-            self.latency_histogram.add_ns(now_mono - published)
+            self.timing.command(now_mono - published)
             if now_mono - published > self.settings.command_timeout * 1e9:
                 self.stale_commands += 1
                 return
@@ -330,21 +307,10 @@ class PlantNode(Node):
 
     # -- diagnostics -----------------------------------------------------------------
     def _overload_since_last_report(self):
-        """Realtime: the reason to WARN when, since the last report, more than
-        realtime.LATE_COMMAND_SHARE_LIMIT of the samples had no command in time or a period
-        was skipped (the machine is too slow or too busy for the loop); None otherwise, and
-        for a period that began before the first command or in which commands timed out (no
-        controller yet, or one that stopped: not a slow machine)."""
-        now = (self.samples_published, self.late_commands, self.missed_periods,
-               self.commands_received, self.guard.counters.timeouts)
-        before, self._last_report_counts = self._last_report_counts, now
-        samples, late, missed, _, timeouts = (a - b for a, b in zip(now, before))
-        if samples <= 0 or before[3] == 0 or timeouts or (
-                late <= LATE_COMMAND_SHARE_LIMIT * samples and not missed):
-            return None
-        return (f'overloaded: {late / samples:.0%} of the last {samples} samples without '
-                f'their command in time, {missed} periods skipped (the machine is too '
-                'slow or too busy for this loop: docs/performance.md)')
+        """Realtime: the reason to WARN, or None (realtime_loop.OverloadCheck)."""
+        return self._overload.since_last_report(
+            self.samples_published, self.late_commands, self.missed_periods,
+            self.commands_received, self.guard.counters.timeouts)
 
     def _publish_diagnostics(self):
         """Publish the loop's /diagnostics at once (timer, lockstep, stop)."""
@@ -352,12 +318,12 @@ class PlantNode(Node):
             pass
 
     def _diagnostics_stages(self):
-        """Build and publish /diagnostics in stages of ~0.1-0.3 ms (a generator): the
-        deadline loop runs one stage after each sample, so a full message (~0.8 ms of CPU
-        on this machine) never delays a tick."""
-        stats = self.periods.summary()
+        """Build and publish /diagnostics in stages, each a small part of a period (a
+        generator): the deadline loop runs one stage after each sample, so a full message,
+        which costs most of a period, never delays a tick."""
+        stats = self.timing.periods.summary()
         yield
-        latency = self.latencies.summary()
+        latency = self.timing.latencies.summary()
         yield
         counters = self.guard.counters
         values = {
@@ -377,15 +343,7 @@ class PlantNode(Node):
             'stale_commands': self.stale_commands,
             'missed_periods': self.missed_periods,
             'lockstep_resends': self.resends,
-            'period_p50_s': stats['p50'],
-            'period_p99_s': stats['p99'],
-            'period_max_s': stats['max'],
-            'latency_p50_s': latency['p50'],
-            'latency_p99_s': latency['p99'],
-            'latency_max_s': latency['max'],
-            'long_periods': self.long_periods,
-            'period_deviation_histogram_us': self.period_deviation.text(),
-            'latency_histogram_us': self.latency_histogram.text(),
+            **self.timing.values(stats, latency),
             'realtime_loop': self.settings.realtime_loop,
         }
         bad = (counters.nonfinite or counters.timeouts or self.missed_periods
@@ -401,25 +359,23 @@ class PlantNode(Node):
 
 
 def configured_clock_mode(argv):
-    """clock_mode as the node will see it: config/ (plant_node), then the last
-    ``clock_mode:=`` in the command line's ROS arguments (read before rclpy starts)."""
-    try:
-        mode = load_parameters(PlantNode.node_name).get('clock_mode')
-    except ConfigError:
-        mode = None      # the node itself reports the unreadable file
-    for arg in argv:
-        if arg.startswith('clock_mode:='):
-            mode = arg.split(':=', 1)[1]
-    return mode
+    """clock_mode as the node will see it, read before rclpy starts: config/ (plant_node),
+    then ``-p`` and ``--params-file`` as rclpy applies them
+    (:func:`pneumatic_common.node_parameters.configured_value`)."""
+    return configured_value(PlantNode.node_name, 'clock_mode', argv)
+
+
+def choose_publication_mode(argv):
+    """Realtime: asynchronous publication, so a transport that blocks never holds a tick
+    (docs/performance.md). Lockstep keeps the synchronous default: there the extra thread
+    hop is on the critical path of every sample. Decided before rclpy starts (the
+    middleware reads it then), so before the parameters exist."""
+    if configured_clock_mode(argv) == 'realtime':
+        prefer_asynchronous_publication()
 
 
 def main(args=None):
-    # Realtime: asynchronous publication, so a transport that blocks never holds a tick
-    # (the 3 publishes cost ~80 us instead of ~130 us, p99.9 0.2 ms instead of 3 ms).
-    # Lockstep keeps the synchronous default: there the extra thread hop is on the
-    # critical path of every sample. Decided here, before the parameters exist.
-    if configured_clock_mode(sys.argv if args is None else args) == 'realtime':
-        prefer_asynchronous_publication()
+    choose_publication_mode(sys.argv if args is None else args)
     return run(PlantNode, args)
 
 

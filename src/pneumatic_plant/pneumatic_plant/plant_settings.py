@@ -1,16 +1,49 @@
-"""plant_node's parameters, validated (config/nodes.yaml ``plant_node``, config/axis.yaml).
+"""plant_node's parameters, described once (:data:`SCHEMA`) and validated
+(config/nodes.yaml ``plant_node``, config/axis.yaml).
 
 :class:`PlantSettings` is built from the node's flat parameter values; a value that cannot
-work raises :class:`pneumatic_plant.params.ConfigError` naming the parameter.
+work raises :class:`pneumatic_common.params.ConfigError` naming the parameter.
 """
 from dataclasses import dataclass
 
-from .model import AxisParameters
-from .params import ConfigError, check_durations, require
-from .realtime import realtime_settings
+from pneumatic_common.parameter_schema import Param, Schema
+from pneumatic_common.params import ConfigError
+from pneumatic_common.realtime import NODE_SCHEMA, realtime_settings
+
+from .model import AXIS_SCHEMA, AxisParameters
 
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
+
+#: plant_node's own parameters (config/nodes.yaml ``plant_node``), then every node's, then
+#: the axis (config/axis.yaml, :data:`pneumatic_plant.model.AXIS_SCHEMA`).
+SCHEMA = Schema(
+    Param('rate_hz', 'double', 'sample rate', 'Hz', gt=0.0, lt_eq=10000.0, read_only=True),
+    Param('clock_mode', 'string', 'realtime: a wall-clock loop; lockstep: simulated time '
+          'that advances when the command answering each sample arrives',
+          one_of=CLOCK_MODES, read_only=True),
+    Param('command_timeout', 'double', 'a command older than this sets the valve to 0 V; '
+          'realtime: a command arriving this long after its sample is dropped', 's', gt=0.0,
+          finite=True),
+    Param('duration', 'double', '(simulated) time to run; 0 = until stopped', 's', gt_eq=0.0),
+    Param('diagnostics_period', 'double', 'wall-clock time between /diagnostics messages',
+          's', gt=0.0, finite=True),
+    Param('lockstep_timeout', 'double', 'lockstep: wall-clock time to wait for the command '
+          'answering a sample before stopping with an error', 's', gt=0.0, finite=True),
+    Param('lockstep_resend_period', 'double', 'lockstep: wall-clock time between re-sends '
+          'of an unanswered sample', 's', gt=0.0, finite=True),
+    Param('lockstep_subscribers', 'int', 'lockstep: start when this many nodes subscribe '
+          'to each sample topic (and, if > 0, a node publishes valve/command)', gt_eq=0),
+    Param('realtime_loop', 'string', 'deadline: sleep to absolute deadlines and spin '
+          'briefly before each; timer: an rclpy timer', one_of=REALTIME_LOOPS, read_only=True),
+    Param('deadline_spin_margin', 'double', 'time before each deadline when the loop stops '
+          'serving callbacks; below one period', 's', gt_eq=0.0, read_only=True),
+    Param('deadline_busy_wait', 'double', 'part of deadline_spin_margin that is polled '
+          '(before it the loop sleeps); at most deadline_spin_margin', 's', gt_eq=0.0,
+          read_only=True),
+) + NODE_SCHEMA
+OWN_PARAMETERS = SCHEMA.names()
+SCHEMA = SCHEMA + AXIS_SCHEMA
 
 
 @dataclass(frozen=True)
@@ -35,44 +68,20 @@ class PlantSettings:
 
     @classmethod
     def from_parameters(cls, values):
+        checked = SCHEMA.validate(values, OWN_PARAMETERS)
         priority, lock_memory, cpu_affinity = realtime_settings(values)
-        settings = cls(
-            axis=AxisParameters.from_parameters(values),
-            rate_hz=require(values, 'rate_hz'),
-            clock_mode=require(values, 'clock_mode', str),
-            command_timeout=require(values, 'command_timeout'),
-            duration=require(values, 'duration'),
-            diagnostics_period=require(values, 'diagnostics_period'),
-            lockstep_timeout=require(values, 'lockstep_timeout'),
-            lockstep_resend_period=require(values, 'lockstep_resend_period'),
-            lockstep_subscribers=require(values, 'lockstep_subscribers', int),
-            realtime_loop=require(values, 'realtime_loop', str),
-            deadline_spin_margin=require(values, 'deadline_spin_margin'),
-            deadline_busy_wait=require(values, 'deadline_busy_wait'),
-            realtime_priority=priority, lock_memory=lock_memory, cpu_affinity=cpu_affinity)
-        settings.validate()
-        return settings
-
-    def validate(self):
-        if not 0.0 < self.rate_hz <= 10000.0:
-            raise ConfigError(f'parameter "rate_hz" = {self.rate_hz!r}: must be in (0, 10000] Hz')
-        if self.clock_mode not in CLOCK_MODES:
-            raise ConfigError(f'parameter "clock_mode" = {self.clock_mode!r}: must be one of '
-                              + ', '.join(CLOCK_MODES))
-        check_durations(self, ('command_timeout', 'diagnostics_period', 'lockstep_timeout',
-                               'lockstep_resend_period'))
-        if not self.duration >= 0.0:
-            raise ConfigError(f'parameter "duration" = {self.duration!r}: must be >= 0 s')
-        if self.lockstep_subscribers < 0:
-            raise ConfigError('parameter "lockstep_subscribers" must be >= 0')
-        if self.realtime_loop not in REALTIME_LOOPS:
-            raise ConfigError(f'parameter "realtime_loop" = {self.realtime_loop!r}: must be one '
-                              'of ' + ', '.join(REALTIME_LOOPS))
-        if not 0.0 <= self.deadline_spin_margin < 1.0 / self.rate_hz:
-            raise ConfigError('parameter "deadline_spin_margin" must be in [0, one period)')
-        if not 0.0 <= self.deadline_busy_wait <= self.deadline_spin_margin:
-            raise ConfigError(f'parameter "deadline_busy_wait" = {self.deadline_busy_wait!r}: '
+        del checked['executor']            # node_runtime's
+        checked.update(realtime_priority=priority, lock_memory=lock_memory,
+                       cpu_affinity=cpu_affinity)
+        settings = cls(axis=AxisParameters.from_parameters(values), **checked)
+        if not settings.deadline_spin_margin < 1.0 / settings.rate_hz:
+            raise ConfigError(f'parameter "deadline_spin_margin" = '
+                              f'{settings.deadline_spin_margin!r}: must be below one period '
+                              f'({1.0 / settings.rate_hz:g} s)')
+        if not settings.deadline_busy_wait <= settings.deadline_spin_margin:
+            raise ConfigError(f'parameter "deadline_busy_wait" = {settings.deadline_busy_wait!r}: '
                               'must be in [0, deadline_spin_margin]')
+        return settings
 
     @property
     def period_ns(self):

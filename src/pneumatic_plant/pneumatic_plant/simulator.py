@@ -16,6 +16,7 @@ set, several times faster than the readable reference; the tests check that both
 same numbers to 1e-12.
 """
 import math
+from collections.abc import Sequence
 
 from . import model
 
@@ -48,8 +49,9 @@ class Simulator:
     :param max_substeps: cap on sub-steps in one period.
     """
 
-    def __init__(self, params, period, rate_step_limit=RATE_STEP_LIMIT,
-                 max_substeps=MAX_SUBSTEPS):
+    def __init__(self, params: model.AxisParameters, period: float,
+                 rate_step_limit: float = RATE_STEP_LIMIT,
+                 max_substeps: int = MAX_SUBSTEPS) -> None:
         if not period > 0.0:
             raise ValueError(f'period must be > 0 s, got {period!r}')
         if not 0.0 < rate_step_limit <= 2.5:
@@ -63,17 +65,17 @@ class Simulator:
         self.reset()
 
     @property
-    def params(self):
+    def params(self) -> model.AxisParameters:
         """The :class:`~pneumatic_plant.model.AxisParameters` being simulated."""
         return self._params
 
     @params.setter
-    def params(self, params):
+    def params(self, params: model.AxisParameters) -> None:
         self._params = params
         self._advance, self._derivatives = _make_advance(
             params, self.period, self.rate_step_limit, self.max_substeps)
 
-    def reset(self, state=None):
+    def reset(self, state: Sequence[float] | None = None) -> None:
         """Back to the initial state of the parameters (or ``state``), at time 0."""
         self.state = (tuple(float(x) for x in state) if state is not None
                       else self._params.initial_state())
@@ -81,16 +83,16 @@ class Simulator:
         self.last_substeps = 0
 
     @property
-    def time(self):
+    def time(self) -> float:
         """Simulated time in s: steps * period."""
         return self.steps * self.period
 
-    def clamp_voltage(self, voltage):
+    def clamp_voltage(self, voltage: float) -> float:
         """The voltage limited to the valve's range [-voltage_max, voltage_max]."""
         limit = self._params.voltage_max
         return min(limit, max(-limit, voltage))
 
-    def step(self, voltage):
+    def step(self, voltage: float) -> tuple[float, float, float, float]:
         """Advance one period with ``voltage`` (V, clamped to the valve's range) held.
 
         Returns the new state (y m, dy m/s, p1 Pa, p2 Pa).
@@ -103,18 +105,19 @@ class Simulator:
         self.steps += 1
         return self.state
 
-    def derivatives(self, state, u):
+    def derivatives(self, state: Sequence[float], u: float) -> tuple[float, float, float,
+                                                                      float]:
         """dx/dt at ``state`` for the paper's u (m^3/(s Pa)) as this simulator computes it:
         the fast copy of :func:`pneumatic_plant.model.derivatives`."""
         return self._derivatives(state, u)
 
-    def net_force(self):
+    def net_force(self) -> float:
         """Net pneumatic force (N) on the piston in the current state."""
         return model.pneumatic_force(self._params, self.state[2], self.state[3])
 
 
-def substeps(params, state, u, period, rate_step_limit=RATE_STEP_LIMIT,
-             max_substeps=MAX_SUBSTEPS):
+def substeps(params: model.AxisParameters, state: Sequence[float], u: float, period: float,
+             rate_step_limit: float = RATE_STEP_LIMIT, max_substeps: int = MAX_SUBSTEPS) -> int:
     """The number n of RK4 sub-steps (h = period / n) for the next period: the readable
     form of the rule that :class:`Simulator` applies (its fast copy must agree with this).
 

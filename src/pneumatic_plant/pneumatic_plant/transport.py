@@ -10,26 +10,26 @@ import select
 import socket
 import time
 
-from .params import ConfigError
+from pneumatic_common.params import ConfigError
 
 
 class DatagramTransport:
     """One frame per datagram, to and from one peer."""
 
-    def send(self, data):
+    def send(self, data: bytes) -> None:
         """Send ``data`` (bytes) to the peer; never blocks for long, never raises on a
         transient link error (it is counted in ``send_errors``)."""
         raise NotImplementedError
 
-    def receive(self, timeout):
+    def receive(self, timeout: float) -> bytes | None:
         """The next datagram from the peer (bytes), or None after ``timeout`` s (0 = poll)."""
         raise NotImplementedError
 
-    def close(self):
+    def close(self) -> None:
         raise NotImplementedError
 
 
-def resolve_ipv4(host, name):
+def resolve_ipv4(host: str, name: str) -> str:
     """``host`` (a dotted IPv4 address or a host name) -> dotted address; ConfigError names
     the parameter ``name`` when it cannot be resolved."""
     try:
@@ -44,7 +44,7 @@ def resolve_ipv4(host, name):
                           f'resolvable host name') from exc
 
 
-def check_port(port, name, allow_zero=False):
+def check_port(port: int, name: str, allow_zero: bool = False) -> int:
     if isinstance(port, bool) or not isinstance(port, int) or not (
             (0 if allow_zero else 1) <= port <= 65535):
         low = 0 if allow_zero else 1
@@ -67,8 +67,9 @@ class UdpTransport(DatagramTransport):
     :raises ConfigError: an address that does not resolve, cannot be bound, or has no route.
     """
 
-    def __init__(self, local, remote, names=('local_address', 'local_port',
-                                              'device_address', 'device_port')):
+    def __init__(self, local: tuple[str, int], remote: tuple[str, int],
+                 names: tuple[str, str, str, str] = ('local_address', 'local_port',
+                                                     'device_address', 'device_port')) -> None:
         local_host = resolve_ipv4(local[0], names[0])
         local_port = check_port(local[1], names[1], allow_zero=True)
         remote_host = resolve_ipv4(remote[0], names[2])
@@ -105,18 +106,18 @@ class UdpTransport(DatagramTransport):
             probe.close()
 
     @property
-    def local_address(self):
+    def local_address(self) -> tuple[str, int]:
         """(host, port) actually bound."""
         return self._socket.getsockname()
 
-    def send(self, data):
+    def send(self, data: bytes) -> None:
         try:
             self._socket.sendto(data, self.remote)
         except OSError as exc:  # ENOBUFS, ECONNREFUSED from an earlier ICMP, ...
             self.send_errors += 1
             self.last_send_error = exc.strerror or str(exc)
 
-    def receive(self, timeout):
+    def receive(self, timeout: float) -> bytes | None:
         deadline = time.monotonic() + max(0.0, timeout)
         while True:
             try:
@@ -135,5 +136,5 @@ class UdpTransport(DatagramTransport):
             self.foreign_datagrams += 1
             self.last_foreign = sender[:2]
 
-    def close(self):
+    def close(self) -> None:
         self._socket.close()

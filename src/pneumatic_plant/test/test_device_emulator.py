@@ -2,11 +2,11 @@
 checks, sensor frames and deadline loop, without sleeping."""
 import pytest
 
+from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_emulator import (EmulatorCore, EmulatorSettings, parse_arguments,
                                              run_realtime)
 from pneumatic_plant.device_protocol import CommandFlags, CommandFrame, SensorStatus
-from pneumatic_plant.params import ConfigError, load_parameters
 from pneumatic_plant.simulator import Simulator
 
 

@@ -5,10 +5,10 @@ import struct
 
 import pytest
 
+from pneumatic_common.params import ConfigError
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_protocol import (CommandFlags, CommandFrame, ProtocolError,
                                              SensorFrame, SensorStatus)
-from pneumatic_plant.params import ConfigError
 from pneumatic_plant.transport import UdpTransport
 
 SENSOR = SensorFrame(sequence=0xFFFFFFFE, device_time_us=123_456_789_012, position_raw=-250_000,

@@ -4,12 +4,13 @@ import math
 
 import pytest
 
+from pneumatic_common.params import ConfigError, load_parameters
+from pneumatic_common.velocity import VelocityEstimator
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_protocol import SensorFrame, SensorStatus
-from pneumatic_plant.driver import DriverCore, DriverSettings
-from pneumatic_plant.velocity import VelocityEstimator
+from pneumatic_plant.driver import DriverCore
+from pneumatic_plant.driver_settings import DriverSettings
 from pneumatic_plant.model import pneumatic_force
-from pneumatic_plant.params import ConfigError, load_parameters
 
 MS = 1_000_000  # ns
 ENABLED = SensorStatus.ENABLED | SensorStatus.HAS_VELOCITY

@@ -5,9 +5,9 @@ from dataclasses import replace
 
 import pytest
 
+from pneumatic_common.params import load_parameters
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import load_parameters
 
 
 @pytest.fixture(scope='module')

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from pneumatic_common.params import load_parameters
 from pneumatic_plant import model, simulator
 from pneumatic_plant.model import AxisParameters
-from pneumatic_plant.params import load_parameters
 from pneumatic_plant.simulator import Simulator
 
 PERIOD = 1e-3

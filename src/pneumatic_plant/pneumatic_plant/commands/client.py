@@ -16,7 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
-from ..dds_profile import use_project_dds_profile
+from pneumatic_common.dds_profile import use_project_dds_profile
 
 EXIT_OK = 0           # done
 EXIT_REFUSED = 1      # the node answered and refused (or failed)

@@ -10,7 +10,8 @@ import sys
 
 from std_srvs.srv import Trigger
 
-from .. import interfaces
+from pneumatic_common import contract
+
 from .client import CommandError, main_of
 
 
@@ -27,14 +28,14 @@ def _trigger(service: str):
 
 def main_estop(args=None) -> int:
     return main_of('estop', 'Latch the driver\'s e-stop: valve at 0 V, output disabled, '
-                   'until reset_estop.', lambda p: None, _trigger(interfaces.ESTOP_SERVICE),
+                   'until reset_estop.', lambda p: None, _trigger(contract.ESTOP_SERVICE),
                    args)
 
 
 def main_reset_estop(args=None) -> int:
     return main_of('reset_estop', 'Clear the driver\'s e-stop and latched fault (refused '
                    'while the sensor stream is stale).', lambda p: None,
-                   _trigger(interfaces.RESET_ESTOP_SERVICE), args)
+                   _trigger(contract.RESET_ESTOP_SERVICE), args)
 
 
 if __name__ == '__main__':
