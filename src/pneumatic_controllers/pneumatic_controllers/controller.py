@@ -24,6 +24,7 @@ is answered only once the reference covers its whole horizon. A law without a pr
 import math
 from dataclasses import fields
 
+from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, require
 
 
@@ -133,6 +134,17 @@ def check_finite(gains, renames=None):
         value = getattr(gains, f.name)
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f'parameter "{renames.get(f.name, f.name)}" = {value!r}: must be finite')
+
+
+#: The output limits a law reads from its section (V), described once; a law's schema adds
+#: them (``SCHEMA = Schema(...) + OUTPUT_LIMITS``) and checks them with
+#: :func:`check_output_limits`.
+OUTPUT_LIMITS = Schema(
+    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
+          '-valve.voltage_max', 'V', finite=True),
+    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
+          finite=True),
+)
 
 
 def check_output_limits(low, high, voltage_max=None):

@@ -50,7 +50,7 @@ from pneumatic_common.params import ConfigError, require
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import Controller, check_finite, check_output_limits, clamp
+from .controller import OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp
 
 
 def gains_from_poles(poles):
@@ -80,11 +80,7 @@ SCHEMA = Schema(
           gt_eq=0.0, finite=True),
     Param('beta_min_fraction', 'double', 'beta is kept at least this fraction of beta at '
           'mid-stroke, mid-pressure', gt=0.0, lt=1.0),
-    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
-          '-valve.voltage_max', 'V', finite=True),
-    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
-          finite=True),
-)
+) + OUTPUT_LIMITS
 
 
 @dataclass(frozen=True)

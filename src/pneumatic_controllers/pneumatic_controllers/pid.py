@@ -41,7 +41,8 @@ from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
+from .controller import (OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp,
+                         read_gains)
 
 
 class AntiwindupStrategy(enum.Enum):
@@ -76,10 +77,6 @@ SCHEMA = Schema(
           'i_clamp_max', 'V', finite=True),
     Param('i_clamp_max', 'double', 'upper bound of the I term; both 0: no clamp', 'V',
           finite=True),
-    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
-          '-valve.voltage_max', 'V', finite=True),
-    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
-          finite=True),
     Param('antiwindup_strategy', 'string', 'none: the integral runs freely (the paper); '
           'conditional_integration: held while saturated; back_calculation: corrected by '
           'dt / tracking_time_constant (u - u_unsat)',
@@ -92,7 +89,7 @@ SCHEMA = Schema(
           'D term; 0 = unfiltered', 's', gt_eq=0.0, finite=True),
     Param('error_deadband', 'double', 'e = 0 when |e| is at most this', 'm', gt_eq=0.0,
           finite=True),
-)
+) + OUTPUT_LIMITS
 
 
 @dataclass(frozen=True)

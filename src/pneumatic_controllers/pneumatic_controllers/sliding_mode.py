@@ -32,7 +32,8 @@ from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import Controller, check_finite, check_output_limits, clamp, read_gains
+from .controller import (OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp,
+                         read_gains)
 
 #: Field -> ROS parameter name where they differ (``lambda`` is a Python keyword).
 PARAMETER_RENAMES = {'lambda_': 'lambda'}
@@ -52,11 +53,7 @@ SCHEMA = Schema(
           finite=True),
     Param('d2', 'double', 'd2, acceleration coefficient of the nominal model (eq. 22)', '1/s',
           finite=True),
-    Param('u_clamp_min', 'double', 'lower output limit; below u_clamp_max, at least '
-          '-valve.voltage_max', 'V', finite=True),
-    Param('u_clamp_max', 'double', 'upper output limit; at most valve.voltage_max', 'V',
-          finite=True),
-)
+) + OUTPUT_LIMITS
 
 
 @dataclass(frozen=True)
