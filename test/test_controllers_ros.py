@@ -336,8 +336,8 @@ def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch
     assert terms.position[1] == pytest.approx(250.0 * (profile.evaluate(1e-3)[0] - samples[1][0]))
 
     # Runtime parameters: a bad value is refused with the reason, a good one is taken.
-    result = set_parameter(ros, 'p', -1.0)
-    assert not result.successful and '"p"' in result.reason
+    result = set_parameter(ros, 'p', -1.0)       # outside its descriptor's range: rclpy says so
+    assert not result.successful and 'Parameter p out of range' in result.reason, result.reason
     result = set_parameter(ros, 'antiwindup_strategy', 'clamp')
     assert not result.successful and 'back_calculation' in result.reason
     assert set_parameter(ros, 'antiwindup_strategy', 'back_calculation').successful
