@@ -153,6 +153,8 @@ controller_node:
       velocity_source: measured    # measured | estimated (from position, for rigs without velocity)
       velocity_filter_cutoff: 50.0 # Hz, estimated velocity: first-order filtered difference
       diagnostics_decimation: 10   # publish internal terms every N-th sample
+      lockstep_command_subscribers: 0  # lockstep: answer no sample before the command publisher has
+                                   # matched this many subscriptions (compare: 2, plant + recorder)
 
 evaluator_node:
   ros__parameters:

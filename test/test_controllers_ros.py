@@ -402,6 +402,54 @@ def test_in_lockstep_the_stale_timeout_never_answers_with_0_v(ros, launch, known
     assert 'no sample for' not in controller.output()
 
 
+def test_in_lockstep_no_command_goes_out_before_every_expected_subscriber_matched(ros, launch):
+    """A subscriber (a recorder) can see the command publisher before the publisher sees
+    it; a command published in between never reaches it, and in lockstep nothing sends it
+    again: the first commands of a compare trial went missing from its bag on a loaded
+    machine. With controller.lockstep_command_subscribers = 2 the controller answers no
+    sample while its command publisher has matched fewer, so the second subscriber also
+    receives the first command."""
+    plant = ScriptedPlant(ros)
+    controller = launch('pneumatic_controllers', 'pid_node', '--ros-args',
+                        '-p', 'use_sim_time:=true',
+                        '-p', 'controller.lockstep_command_subscribers:=2')
+    assert ros.spin_until(plant.matched, timeout=60), controller.output()
+    profile = Sine(0.15, 1.0, 0.25)
+    sample = (0.24, 0.0, 3.5e5, 3.5e5)
+
+    def send_sample_0():
+        plant.publish_reference(profile, 100)
+        for part in ('state', 'pressure_1', 'pressure_2'):
+            plant.publish(0, part, sample)
+
+    # One matched subscriber of the two: sample 0 waits, re-sent as a lockstep plant does,
+    # until the controller says it waits for the command subscribers.
+    counters = {}
+    ros.node.create_subscription(
+        DiagnosticArray, contract.DIAGNOSTICS_TOPIC, lambda msg: counters.update(
+            {kv.key: kv.value for s in msg.status if s.name == 'pid_node: control'
+             for kv in s.values}), 10)
+    for _ in range(100):
+        send_sample_0()
+        if ros.spin_until(lambda: int(counters.get('waits_for_command_subscribers', 0)) > 0,
+                          timeout=0.2):
+            break
+    assert int(counters.get('waits_for_command_subscribers', 0)) > 0, controller.output()
+    assert plant.commands == [], 'a command went out with one subscriber of two matched'
+    # The second subscriber: once matched, the re-sent sample is answered, and both get it.
+    second = []
+    ros.node.create_subscription(
+        JointState, contract.COMMAND_TOPIC,
+        lambda msg: second.append(contract.stamp_to_ns(msg.header.stamp)),
+        contract.recorder_subscriber_qos())
+    for _ in range(100):
+        send_sample_0()
+        if ros.spin_until(lambda: plant.commands and second, timeout=0.2):
+            break
+    assert plant.commands and plant.commands[0][0] == 0, controller.output()
+    assert second and second[0] == 0
+
+
 def test_a_restarted_plant_gets_a_fresh_law_whichever_part_comes_first(ros, launch):
     """Stamps jumping back (a lockstep plant restarted), seen first on a pressure: the law's
     memory and the old run's reference points are dropped, so the new run's first sample is

@@ -48,7 +48,8 @@ def start_trial(launch, bag):
     sim_time = ('-p', 'use_sim_time:=true')
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args',
                        '-p', f'output:={bag}', '-p', f'duration:={DURATION}', *sim_time)
-    others = [launch('pneumatic_controllers', CONTROLLER),
+    others = [launch('pneumatic_controllers', CONTROLLER, '--ros-args',
+                     '-p', 'controller.lockstep_command_subscribers:=2'),
               launch('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time)]
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
                    '-p', f'duration:={DURATION}', '-p', 'lockstep_subscribers:=2')

@@ -123,10 +123,12 @@ class ControllerNode(Node):
             LogThrottle(5.0), LogThrottle(5.0), LogThrottle(5.0))
         self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
                              velocity_estimated=0, stale_events=0, memory_resets=0,
-                             waits_for_reference=0, references_received=0,
+                             waits_for_reference=0, waits_for_command_subscribers=0,
+                             references_received=0,
                              references_rejected=0,
                              malformed_messages=0)
         self._last_stamp = None
+        self._command_readers_matched = False
         self._last_answered_stamp_ns = 0   # stamp of the last sample answered (diagnostics)
         self._last_sample_wall = None
         self._stale_reported = False
@@ -279,6 +281,8 @@ class ControllerNode(Node):
         ready); expiry of incomplete samples runs here and in the watchdog."""
         sync = self.sync
         sync.expire(now)
+        if not self._commands_reach_every_reader():
+            return                    # the samples wait; a lockstep plant sends them again
         for stamp, parts in sync.take_ready(self._covers):
             self._answer(stamp, parts)
         if self._pending_references:      # after the answers: off the samples' path
@@ -332,6 +336,24 @@ class ControllerNode(Node):
         if self.counters['samples_answered'] % settings.diagnostics_decimation == 0:
             self.terms_pub.publish(self._terms_bytes.pack(
                 stamp, *(float(terms[name]) for name in self.term_names)))
+
+    def _commands_reach_every_reader(self) -> bool:
+        """True once the command publisher has matched ``controller.lockstep_command_subscribers``
+        subscriptions, then for good: a command sent earlier may miss one that has not
+        matched yet, and in lockstep nothing sends it again (docs/interfaces.md)."""
+        if self._command_readers_matched:
+            return True
+        needed = self.settings.lockstep_command_subscribers
+        matched = self.command_pub.get_subscription_count()
+        if matched >= needed:
+            self._command_readers_matched = True
+            if needed:
+                self.get_logger().info(f'{contract.COMMAND_TOPIC}: {matched} subscriptions '
+                                       'matched: answering')
+            return True
+        if self.sync.has_complete():
+            self.counters['waits_for_command_subscribers'] += 1
+        return False
 
     def _publish_command(self, stamp, voltage):
         self.command_pub.publish(self._command_bytes.pack(stamp, float(voltage)))

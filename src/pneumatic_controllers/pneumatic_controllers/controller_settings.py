@@ -62,8 +62,12 @@ SCHEMA = Schema(
           gt=0.0, finite=True),
     Param('controller.diagnostics_decimation', 'int', 'internal terms (~/terms) are '
           'published every N-th sample', gt_eq=1),
+    Param('controller.lockstep_command_subscribers', 'int', 'lockstep: no sample is '
+          'answered before the command publisher has matched this many subscriptions (the '
+          'plant and the recorder: 2), so that every one of them receives every command',
+          gt_eq=0),
 ) + NODE_SCHEMA
-CONTROLLER_PARAMETERS = SCHEMA.names()[:5]
+CONTROLLER_PARAMETERS = SCHEMA.names()[:6]
 SCHEMA = SCHEMA + AXIS_SCHEMA
 
 
@@ -94,6 +98,7 @@ class ControllerSettings:
     stale_timeout: float
     sync_timeout: float
     diagnostics_decimation: int
+    lockstep_command_subscribers: int
     preview: tuple | None = None      # the law's (points, spacing_ns), controller.preview_grid
 
     @classmethod

@@ -60,8 +60,10 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
         evaluator = group.start('pneumatic_eval', 'evaluator_node', '--ros-args', *sim_time,
                                 '-p', f'output:={bag}', '-p', f'duration:={duration}',
                                 *rt['recorder'])
+        # Lockstep: no command before the plant and the recorder both receive commands.
+        command_readers = ['-p', 'controller.lockstep_command_subscribers:=2'] if lockstep else []
         group.start('pneumatic_controllers', 'controller_node', '--ros-args', *files,
-                    *laws.node_arguments(controller), *rt['controller'],
+                    *laws.node_arguments(controller), *command_readers, *rt['controller'],
                     log_name=laws.node_name(controller))
         if lockstep:
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
