@@ -1,12 +1,9 @@
 """controller_node, the ROS shell of every control law: samples in, one command per sample out.
 
-The law is the read-only parameter ``law``, a name of the registry
-(:mod:`pneumatic_controllers.laws`: the entry-point group ``pneumatic_controllers.laws``);
-an unknown name stops the node (exit 2) with a message naming the installed laws. Its
-parameters: ``/**``, then the law's section ``<law>_node`` of config/nodes.yaml (of the
-``--params-file`` files when config/ has none: :func:`~.controller_settings.law_defaults`),
-then the section ``controller_node`` (which sets the default ``law``), and config/axis.yaml. ``pid_node``, ``fl_node`` and ``smc_node`` are this node with the
-law fixed (no ``law`` parameter; section and node name ``<law>_node``).
+The law is the read-only parameter ``law``, a name of :mod:`pneumatic_controllers.laws`
+(unknown: exit 2, naming the installed laws); its parameters are ``/**``, the law's section
+``<law>_node`` (:func:`~.controller_settings.law_defaults`), ``controller_node`` and
+config/axis.yaml. ``pid_node``, ``fl_node`` and ``smc_node`` are this node, law fixed.
 
 Subscribes ``state``, ``chamber_1/pressure``, ``chamber_2/pressure`` and ``reference``
 (docs/interfaces.md). When the three parts of one sample (same stamp) are in and the
@@ -25,30 +22,23 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
   skipped and counted once a newer sample has begun to arrive (realtime; in lockstep no
   newer sample comes first, so a slow part only delays the answer).
 * No sample for ``controller.stale_timeout`` s (wall clock), in realtime: 0 V is published
-  once (stamped with the last answered sample) and the node waits. In lockstep the stale
-  timeout does not act (simulated time stands still while the plant waits; a slow plant
-  is not a dead sensor stream, and a 0 V the law did not compute would enter the
-  recording): the node is in lockstep while ``use_sim_time`` is true or ``/clock`` has a
-  publisher (only the lockstep plant publishes it), judged when the timeout would act.
-  A gap of more than stale_timeout between consecutive sample *stamps* (sample time)
-  resets the law's memory (the loop was open), in both modes.
-* A reference message goes into the buffer after the next answer, off the sample's path
-  (its decoding and insertion cost the node most), unless a waiting sample needs it
-  or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS`` of the last answered sample.
-* NaN/inf in a sample gives 0 V (counted); a sample message that does not decode has no
-  stamp to answer and is dropped (counted); a malformed or non-finite reference message is
-  rejected (counted).
-* The subscriptions are raw and decoded by :mod:`pneumatic_common.cdr` (a fraction of
-  rclpy's cost for message objects).
-* ``~/terms`` (sensor_msgs/JointState: name = term names, position = values, stamp = sample
-  stamp) every ``controller.diagnostics_decimation``-th sample; counters on /diagnostics
-  about once a second.
-* ``realtime_priority`` / ``lock_memory`` / ``cpu_affinity`` (config/nodes.yaml ``/**``)
-  apply as in the plant: opt-in SCHED_FIFO, mlockall and pinning to one CPU, with a
-  warning when the OS refuses; read-only once the node runs.
-* Every other parameter can change at runtime (``ros2 param set``); the whole set is validated,
-  a rejected change says why and keeps the old values; the law keeps its memory (the PID
-  integral) across a change.
+  once (stamped with the last answered sample) and the node waits. Not in lockstep
+  (``use_sim_time`` true or a ``/clock`` publisher): a slow plant is not a dead sensor
+  stream. A gap of more than stale_timeout between sample *stamps* resets the law's
+  memory, in both modes.
+* Lockstep: no command before ``controller.lockstep_command_subscribers`` subscriptions
+  have matched (:mod:`~.command_readers`).
+* A reference message goes into the buffer after the next answer, off the sample's path,
+  unless a waiting sample needs it or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS``
+  of the last answered sample.
+* NaN/inf in a sample gives 0 V; an undecodable sample message is dropped; a malformed or
+  non-finite reference is rejected (each counted). Subscriptions are raw
+  (:mod:`pneumatic_common.cdr`).
+* ``~/terms`` every ``controller.diagnostics_decimation``-th sample; counters on
+  /diagnostics about once a second.
+* ``realtime_priority`` / ``lock_memory`` / ``cpu_affinity`` apply as in the plant
+  (read-only); every other parameter can change at runtime, validated as a whole set, the
+  law keeping its memory (docs/controllers.md).
 """
 import math
 import sys
@@ -70,17 +60,17 @@ from pneumatic_common.reference_buffer import ReferenceBuffer
 from pneumatic_common.velocity import VelocityEstimator
 
 from . import laws
+from .command_readers import CommandReaders
 from .controller_settings import (LAW_DESCRIPTION, ControllerSettings, check_law,
                                   law_defaults, node_schema)
 from .sample_sync import SampleSync
 
 DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
 #: ns: a reference goes into the buffer at once when the buffer ends closer than this to
-#: the last answered sample (else after the next answer; reference_node sends 0.1 s of
-#: points every 0.05 s, so the buffer normally reaches 0.05 s ahead).
+#: the last answered sample, else after the next answer.
 REFERENCE_DEFER_MARGIN_NS = 10_000_000
-#: ns: reference points further than this behind the newest one are dropped, so the buffer
-#: stays bounded while no samples come (reference_node sends ~1000 new points a second).
+#: ns: reference points further than this behind the newest one are dropped (bounded
+#: while no samples come).
 REFERENCE_KEEP_NS = 1_000_000_000
 
 
@@ -123,12 +113,10 @@ class ControllerNode(Node):
             LogThrottle(5.0), LogThrottle(5.0), LogThrottle(5.0))
         self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
                              velocity_estimated=0, stale_events=0, memory_resets=0,
-                             waits_for_reference=0, waits_for_command_subscribers=0,
-                             references_received=0,
+                             waits_for_reference=0, references_received=0,
                              references_rejected=0,
                              malformed_messages=0)
         self._last_stamp = None
-        self._command_readers_matched = False
         self._last_answered_stamp_ns = 0   # stamp of the last sample answered (diagnostics)
         self._last_sample_wall = None
         self._stale_reported = False
@@ -155,6 +143,8 @@ class ControllerNode(Node):
                                  reference.subscriber_qos(), raw=True)
         # Published as pre-encoded bytes, cheaper than message objects (docs/performance.md).
         self._command_bytes = cdr_encode.JointStateTemplate([contract.VALVE_NAME], (0, 0, 1))
+        self.command_readers = CommandReaders(settings.lockstep_command_subscribers,
+                                              self.command_pub.get_subscription_count)
         self._terms_bytes = cdr_encode.JointStateTemplate(self.term_names,
                                                           (len(self.term_names), 0, 0))
         self._stale_timer = self.create_timer(settings.stale_timeout / 4.0, self._on_watchdog,
@@ -338,22 +328,14 @@ class ControllerNode(Node):
                 stamp, *(float(terms[name]) for name in self.term_names)))
 
     def _commands_reach_every_reader(self) -> bool:
-        """True once the command publisher has matched ``controller.lockstep_command_subscribers``
-        subscriptions, then for good: a command sent earlier may miss one that has not
-        matched yet, and in lockstep nothing sends it again (docs/interfaces.md)."""
-        if self._command_readers_matched:
-            return True
-        needed = self.settings.lockstep_command_subscribers
-        matched = self.command_pub.get_subscription_count()
-        if matched >= needed:
-            self._command_readers_matched = True
-            if needed:
-                self.get_logger().info(f'{contract.COMMAND_TOPIC}: {matched} subscriptions '
-                                       'matched: answering')
-            return True
-        if self.sync.has_complete():
-            self.counters['waits_for_command_subscribers'] += 1
-        return False
+        """:class:`~.command_readers.CommandReaders`: no command before every expected
+        subscriber has matched (lockstep)."""
+        readers = self.command_readers
+        was_open = readers.open
+        if readers.ready(self.sync.has_complete()) and not was_open:
+            self.get_logger().info(f'{contract.COMMAND_TOPIC}: {readers.needed} '
+                                   'subscriptions matched: answering')
+        return readers.open
 
     def _publish_command(self, stamp, voltage):
         self.command_pub.publish(self._command_bytes.pack(stamp, float(voltage)))
@@ -385,14 +367,13 @@ class ControllerNode(Node):
     def in_lockstep(self):
         """True while samples come in simulated time: ``use_sim_time`` is true, or
         ``/clock`` has a publisher (the lockstep plant_node; a realtime plant and the
-        driver publish none). A graph query (~tens of us): asked only when the stale
-        timeout would act."""
+        driver publish none). A graph query: asked only when the stale timeout would act."""
         return bool(self.get_parameter('use_sim_time').value) or \
             self.count_publishers(contract.CLOCK_TOPIC) > 0
 
     def _publish_diagnostics(self):
         sync = self.sync.counters
-        values = dict(self.counters)
+        values = dict(self.counters, waits_for_command_subscribers=self.command_readers.waits)
         values.update(parts_received=sync.parts_received, repeats=sync.repeats,
                       late_parts=sync.late, sync_timeouts=sync.sync_timeouts,
                       superseded=sync.superseded, waiting_overflow=sync.overflow,

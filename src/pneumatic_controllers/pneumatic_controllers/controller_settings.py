@@ -16,7 +16,7 @@ from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, default_files, load_parameters, read_file
 from pneumatic_common.realtime import NODE_SCHEMA
 from pneumatic_common.velocity import VELOCITY_SOURCES
-from pneumatic_plant.model import AXIS_SCHEMA
+from pneumatic_plant.axis_schema import AXIS_SCHEMA
 
 from . import laws
 from .controller import Controller, preview_grid
@@ -45,7 +45,7 @@ def law_defaults(law: str, argv: list[str]) -> dict:
 
 #: The ``controller.*`` settings every law runs with (config/nodes.yaml ``/**``), in the
 #: order of :class:`ControllerSettings`' fields; then every node's parameters and the axis
-#: (:data:`pneumatic_plant.model.AXIS_SCHEMA`, config/axis.yaml). The law's own parameters
+#: (:data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`, config/axis.yaml). The law's own parameters
 #: are the law's to describe (:func:`node_schema`) and to validate (its factory raises
 #: ConfigError).
 SCHEMA = Schema(
@@ -65,7 +65,7 @@ SCHEMA = Schema(
     Param('controller.lockstep_command_subscribers', 'int', 'lockstep: no sample is '
           'answered before the command publisher has matched this many subscriptions (the '
           'plant and the recorder: 2), so that every one of them receives every command',
-          gt_eq=0),
+          gt_eq=0, read_only=True),
 ) + NODE_SCHEMA
 CONTROLLER_PARAMETERS = SCHEMA.names()[:6]
 SCHEMA = SCHEMA + AXIS_SCHEMA

@@ -36,7 +36,7 @@ from pneumatic_common.node_runtime import run
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, load_parameters, require
 from pneumatic_common.realtime import NODE_SCHEMA, apply_realtime_settings, realtime_settings
-from pneumatic_plant.model import AXIS_SCHEMA
+from pneumatic_plant.axis_schema import AXIS_SCHEMA
 
 from . import profiles
 
@@ -47,7 +47,7 @@ DIAGNOSTICS_PERIOD = 1.0   # s, wall clock
 
 #: reference_node's own timing parameters (config/nodes.yaml ``reference_node``), then every
 #: node's, the profile's (:data:`pneumatic_controllers.profiles.SCHEMA`) and the axis's
-#: (:data:`pneumatic_plant.model.AXIS_SCHEMA`; the node reads model.stroke).
+#: (:data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`; the node reads model.stroke).
 SCHEMA = Schema(
     Param('sample_period', 'double', 'time between trajectory points', 's', gt_eq=1e-6,
           finite=True),

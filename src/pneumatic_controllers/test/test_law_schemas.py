@@ -9,7 +9,7 @@ from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers import controller_settings, feedback_linearization, laws, pid, \
     profiles, sliding_mode
-from pneumatic_plant.model import AXIS_SCHEMA
+from pneumatic_plant.axis_schema import AXIS_SCHEMA
 
 PAPER_LAWS = {'pid': pid, 'fl': feedback_linearization, 'smc': sliding_mode}
 

@@ -7,7 +7,8 @@ from pathlib import Path
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError
 from pneumatic_common.realtime import NODE_SCHEMA
-from pneumatic_plant.model import AXIS_SCHEMA, AxisParameters
+from pneumatic_plant.axis_schema import AXIS_SCHEMA
+from pneumatic_plant.model import AxisParameters
 
 from .mcap_recorder import COMPRESSIONS
 
@@ -15,7 +16,7 @@ from .mcap_recorder import COMPRESSIONS
 MAX_TAKE_PERIOD = 1.0
 
 #: evaluator_node's own parameters (config/nodes.yaml ``evaluator_node``), then every node's,
-#: then the axis (:data:`pneumatic_plant.model.AXIS_SCHEMA`; the node keeps valve.* read-only).
+#: then the axis (:data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`; the node keeps valve.* read-only).
 SCHEMA = Schema(
     Param('output', 'string', 'bag directory; "" = runs/<date>_<time> under the current '
           'directory', read_only=True),

@@ -13,7 +13,8 @@ from pneumatic_common.realtime import NODE_SCHEMA
 
 from . import device_protocol as protocol
 from .device_calibration import CALIBRATION_SCHEMA, SensorCalibration
-from .model import AXIS_SCHEMA, AxisParameters
+from .axis_schema import AXIS_SCHEMA
+from .model import AxisParameters
 
 
 def _finite(name, description, unit, **bounds):
@@ -22,7 +23,7 @@ def _finite(name, description, unit, **bounds):
 
 #: driver_node's own parameters (config/nodes.yaml ``driver_node``), then every node's, the
 #: sensor calibration ``calibration.*`` (:data:`CALIBRATION_SCHEMA`, validated by
-#: :class:`SensorCalibration`) and the axis (:data:`pneumatic_plant.model.AXIS_SCHEMA`).
+#: :class:`SensorCalibration`) and the axis (:data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`).
 SCHEMA = Schema(
     Param('local_address', 'string', "this computer's address on the rig network (bound)",
           read_only=True),

@@ -10,13 +10,14 @@ from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError
 from pneumatic_common.realtime import NODE_SCHEMA, realtime_settings
 
-from .model import AXIS_SCHEMA, AxisParameters
+from .axis_schema import AXIS_SCHEMA
+from .model import AxisParameters
 
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
 
 #: plant_node's own parameters (config/nodes.yaml ``plant_node``), then every node's, then
-#: the axis (config/axis.yaml, :data:`pneumatic_plant.model.AXIS_SCHEMA`).
+#: the axis (config/axis.yaml, :data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`).
 SCHEMA = Schema(
     Param('rate_hz', 'double', 'sample rate', 'Hz', gt=0.0, lt_eq=10000.0, read_only=True),
     Param('clock_mode', 'string', 'realtime: a wall-clock loop; lockstep: simulated time '

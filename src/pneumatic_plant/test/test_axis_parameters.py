@@ -5,7 +5,8 @@ from dataclasses import fields, replace
 import pytest
 
 from pneumatic_common.params import ConfigError, load_parameters
-from pneumatic_plant.model import AXIS_SCHEMA, PARAMETER_NAMES, AxisParameters
+from pneumatic_plant.axis_schema import AXIS_SCHEMA
+from pneumatic_plant.model import PARAMETER_NAMES, AxisParameters
 
 
 @pytest.fixture(scope='module')
