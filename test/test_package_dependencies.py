@@ -33,6 +33,11 @@ PYTHON_KEYS = {
     'rosbags': 'python3-rosbags',
     'lz4': 'python3-lz4',
     'setuptools': 'python3-setuptools',
+    'numba': 'python3-numba',
+    'dask': 'python3-dask',
+    'distributed': 'python3-distributed',
+    'pyarrow': 'python3-pyarrow',
+    'tqdm': 'python3-tqdm',
 }
 #: Imports a package may make without declaring them, each guarded by an ImportError or
 #: needed only for rare input, with the reason.

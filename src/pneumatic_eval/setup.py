@@ -23,6 +23,8 @@ setup(
             'compare = pneumatic_eval.compare:main',
             'bench = pneumatic_eval.bench.cli:main',
             'repair_bag = pneumatic_eval.bag_repair:main',
+            'study = pneumatic_eval.study.cli:main',
+            'tune = pneumatic_eval.study.tune:main',
         ],
     },
 )
