@@ -168,4 +168,6 @@ evaluator_node:
     metrics_cpu_share: 0.02      # ...and evaluating the trial so far takes at most this share of a core
                                  # (the whole trial is evaluated each time: ~165 ms for 60 s at 1 kHz)
     steady_state_after: 1.0      # s from the first sample: max |e| after it is "steady" (1 Hz sine: one period)
+    start_timeout: 30.0          # s (wall clock), realtime: wait from the start for a message of every other trial
+                                 # stream before subscribing to state anyway (above Fast DDS's 20 s lease)
     end_timeout: 10.0            # s (wall clock) to wait, once duration is reached, for the other streams to catch up

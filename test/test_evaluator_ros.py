@@ -1,5 +1,6 @@
 """evaluator_node over real topics: nothing lost, the bag closes, online index = offline."""
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -110,6 +111,9 @@ def assert_nothing_lost_between_reports(bag, reports):
         assert abs(nearest - seconds * 1e9) < 0.5e6, (nearest, seconds)
         return nearest
 
+    # Reports from the first recorded state on (the recorder subscribes to state last).
+    reports = [(n, t) for n, t in reports if n and round(t * 1e9) >= grid[0] + 0.5e6]
+    assert len(reports) >= 2, reports
     (first, first_s), (last, last_s) = reports[0], reports[-1]
     first_ns, last_ns = stamp(first, first_s), stamp(last, last_s)
     for name, stamps in (('state', trial.state.stamp_ns),
@@ -225,7 +229,8 @@ def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}')
     launch('pneumatic_controllers', 'pid_node', '--ros-args')
     launch('pneumatic_controllers', 'reference_node', '--ros-args')
-    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'duration:=4.0',
+    # 6 s: the recorder subscribes to state only once the other streams have delivered.
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'duration:=6.0',
                    '-p', 'diagnostics_period:=0.25')
     assert plant.wait(timeout=60) == 0, plant.output()
     assert evaluator.stop(signal.SIGINT) == 0, evaluator.output()
@@ -242,6 +247,35 @@ def test_realtime_1khz_nothing_lost(ros, launch, tmp_path):
         assert np.all(np.diff(logs) >= 0), topic
         assert np.all((logs - stamps >= 0) & (logs - stamps < 1_000_000_000)), topic
     assert np.sum(np.diff(order) < 0) <= 1e-3 * len(order)
+
+
+def test_a_recorder_started_at_once_after_one_was_killed_records_every_stream(ros, launch,
+                                                                              tmp_path):
+    """Issue 10, item 1: kill -9 a recorder of a running realtime loop and start another at
+    once. The killed recorder's readers stay matched until Fast DDS's lease (20 s) ends,
+    and meanwhile each writer's first message reached a new reader 0.3-4.8 s after the match
+    (plain rclpy, here; about 0 s after a clean stop). A 1 s trial used to give up on a
+    stream that had not come 1 s after the first sample and report it missing; it now
+    waits for every trial stream (start_timeout) and then records 1 s of all of them."""
+    diagnostics = Diagnostics(ros)
+    launch('pneumatic_controllers', 'smc_node', '--ros-args')
+    launch('pneumatic_controllers', 'reference_node', '--ros-args')
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'duration:=120.0')
+    first = launch('pneumatic_eval', 'evaluator_node', '--ros-args',
+                   '-p', f'output:={tmp_path / "killed"}', '-p', 'metrics_period:=0.1')
+    assert ros.spin_until(lambda: int(diagnostics.value('evaluator_node', 'recorded '
+                                                        '/valve/command', '0')) > 500,
+                          timeout=60), diagnostics.latest
+    first.process.kill()
+    first.process.wait()
+    bag = tmp_path / 'restarted'
+    second = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
+                    '-p', 'duration:=1.0')
+    assert second.wait(timeout=90) == 0, second.output()
+    report = json.loads((bag / 'report.json').read_text())
+    assert report['missing_topics'] == [], report['warnings']
+    assert report['metrics']['I_eu'] is not None
+    assert plant.poll() is None, plant.output()
 
 
 def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
@@ -268,18 +302,23 @@ def test_polled_subscription_keeps_messages_until_taken_in_order(ros):
 
 
 def _sample_publishers(ros):
+    """(state, command, reference, pressure_1, pressure_2) publishers."""
     qos = contract.sample_publisher_qos()
     node = ros.node
     return (node.create_publisher(JointState, contract.STATE_TOPIC, qos),
             node.create_publisher(JointState, contract.COMMAND_TOPIC, qos),
             node.create_publisher(JointTrajectory, contract.REFERENCE_TOPIC,
-                                  contract.reference_publisher_qos()))
+                                  contract.reference_publisher_qos()),
+            *(node.create_publisher(FluidPressure, topic, qos)
+              for topic in contract.PRESSURE_TOPICS))
 
 
-def _publish(publishers, first, last):
-    """Samples first..last-1 (1 ms apart) with their commands, and a reference covering
-    them."""
-    state_pub, command_pub, reference_pub = publishers
+def _publish(ros, publishers, first, last):
+    """Samples first..last-1 (1 ms apart) with their pressures and commands, and a
+    reference covering them. A realtime recorder subscribes to state only once every other
+    trial stream has delivered a message: if state has no subscriber yet, the reference and
+    the first sample's pressures and command go first, and the states once it has one."""
+    state_pub, command_pub, reference_pub, *pressure_pubs = publishers
     reference = JointTrajectory(joint_names=[contract.JOINT_NAME])
     contract.set_stamp(reference.header.stamp, first * 1_000_000)
     for k in range(last - first):
@@ -288,14 +327,22 @@ def _publish(publishers, first, last):
         point.time_from_start.nanosec = k * 1_000_000
         reference.points.append(point)
     reference_pub.publish(reference)
+    unsubscribed = state_pub.get_subscription_count() == 0
     for k in range(first, last):
         state = JointState(name=[contract.JOINT_NAME], position=[0.25 + 1e-3 * (k % 2)],
                            velocity=[0.0], effort=[0.0])
         contract.set_stamp(state.header.stamp, k * 1_000_000)
         command = JointState(name=[contract.VALVE_NAME], effort=[1.0])
         command.header.stamp = state.header.stamp
-        state_pub.publish(state)
+        for pub in pressure_pubs:
+            pressure = FluidPressure(fluid_pressure=3.5e5)
+            pressure.header.stamp = state.header.stamp
+            pub.publish(pressure)
         command_pub.publish(command)
+        if unsubscribed:
+            assert ros.spin_until(lambda: state_pub.get_subscription_count() > 0, 30)
+            unsubscribed = False
+        state_pub.publish(state)
 
 
 def _recorded(ros, diagnostics, count):
@@ -307,7 +354,9 @@ def _recorded(ros, diagnostics, count):
 
 
 def _matched(ros, publishers):
-    return ros.spin_until(lambda: all(p.get_subscription_count() for p in publishers), 30)
+    """Every publisher but state's (subscribed last: :func:`_publish`) has a subscriber."""
+    return ros.spin_until(lambda: all(p.get_subscription_count() for p in publishers
+                                      if p.topic_name != '/' + contract.STATE_TOPIC), 30)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
@@ -318,7 +367,7 @@ def test_signal_closes_the_bag_with_its_summary_and_report(ros, launch, tmp_path
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
-    _publish(publishers, 0, 300)
+    _publish(ros, publishers, 0, 300)
     _recorded(ros, diagnostics, 300)
     assert evaluator.stop(sig) == 0, evaluator.output()
     with open(bag / 'signal_0.mcap', 'rb') as f:
@@ -338,10 +387,10 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'duration:=0.2', '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
-    _publish(publishers, 0, 150)
+    _publish(ros, publishers, 0, 150)
     _recorded(ros, diagnostics, 150)
     assert evaluator.poll() is None          # 149 ms of samples: not yet
-    _publish(publishers, 150, 400)           # it stops recording at 200 ms
+    _publish(ros, publishers, 150, 400)           # it stops recording at 200 ms
     assert evaluator.wait(timeout=30) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['end_reason'] == 'duration reached'
@@ -352,35 +401,41 @@ def test_duration_of_sample_time_ends_the_trial(ros, launch, tmp_path):
     assert stamps[0] == 0 and 200_000_000 <= stamps[-1] <= 350_000_000
 
 
-def test_in_realtime_the_duration_counts_from_the_first_command(ros, launch, tmp_path):
-    """A recorder started beside a running loop may be matched by the controller's writer
-    seconds after the plant's (issue 10, item 1: a restarted recorder recorded 0 commands
-    in 5 of 7 tries, its trial over before the first came). The duration of sample time
-    then counts from the first sample at which commands (and the reference) have arrived,
-    so the trial holds ``duration`` s of answered samples (here 0.5 s, the commands 0.3 s
-    late; before, the trial ended at 0.5 s with 0.2 s answered)."""
+def test_in_realtime_state_is_subscribed_once_every_other_stream_has_delivered(ros, launch,
+                                                                              tmp_path):
+    """A recorder started beside a running loop (or at once after one was killed) gets each
+    publisher's first message at its own time, seconds apart (issue 10, item 1: a restarted
+    recorder recorded 0 commands, its trial over before the first came). It subscribes to
+    state, which starts the trial, only once the pressures, the commands and the reference
+    have each delivered a message, so the trial holds ``duration`` s of answered samples
+    whatever the delays (here the commands come 300 samples late)."""
     bag = tmp_path / 'late_commands'
     diagnostics = Diagnostics(ros)
     publishers = _sample_publishers(ros)
-    state_pub, command_pub, reference_pub = publishers
+    state_pub, command_pub, reference_pub, *pressure_pubs = publishers
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
                        '-p', 'duration:=0.5', '-p', 'metrics_period:=0.1')
     assert _matched(ros, publishers), evaluator.output()
-    silent = ros.node.create_publisher(JointState, 'unused_commands',
-                                       contract.sample_publisher_qos())
-    _publish((state_pub, silent, reference_pub), 0, 300)     # no command yet: 300 ms
-    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', 'recorded /state')
+    pressure_1 = '/' + contract.PRESSURE_TOPICS[0]
+    for k in range(300):                      # no command yet: 300 ms
+        for pub in pressure_pubs:
+            pressure = FluidPressure(fluid_pressure=3.5e5)
+            contract.set_stamp(pressure.header.stamp, k * 1_000_000)
+            pub.publish(pressure)
+    assert ros.spin_until(lambda: diagnostics.value('evaluator_node', f'recorded {pressure_1}')
                           == '300', timeout=30), diagnostics.latest
-    assert evaluator.poll() is None          # 300 ms of samples, none answered: not yet
-    _publish(publishers, 300, 1100)          # answered from 300 ms on: it ends at ~800 ms
+    assert diagnostics.value('evaluator_node', 'waiting_for') == '/valve/command, /reference'
+    assert state_pub.get_subscription_count() == 0     # the trial has not started
+    assert evaluator.poll() is None
+    _publish(ros, publishers, 300, 1100)      # answered from 300 ms on: it ends at ~800 ms
     assert evaluator.wait(timeout=30) == 0, evaluator.output()
     report = json.loads((bag / 'report.json').read_text())
     assert report['end_reason'] == 'duration reached'
-    assert 'command' not in report['missing_topics']
+    assert report['missing_topics'] == []
     recorded = bag_reader.read_bag(bag).trial
-    assert recorded.command.stamp_ns[0] == 300_000_000
-    assert recorded.state.stamp_ns[-1] >= 800_000_000
-    assert recorded.command.stamp_ns[-1] >= 800_000_000
+    assert recorded.state.stamp_ns[0] >= 300_000_000
+    assert recorded.state.stamp_ns[-1] - recorded.state.stamp_ns[0] >= 500_000_000
+    assert recorded.command.stamp_ns[-1] >= recorded.state.stamp_ns[0] + 500_000_000
 
 
 def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, launch,
@@ -395,13 +450,12 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
         DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
         lambda msg: levels.extend((s.level, s.message) for s in msg.status
                                   if s.name.startswith('evaluator_node')), 50)
-    state_pub, _, reference_pub = _sample_publishers(ros)
-    qos = contract.sample_publisher_qos()
-    pressure_pubs = [ros.node.create_publisher(FluidPressure, topic, qos)
-                     for topic in contract.PRESSURE_TOPICS]
+    state_pub, _, reference_pub, *pressure_pubs = _sample_publishers(ros)
     evaluator = launch('pneumatic_eval', 'evaluator_node', '--ros-args', '-p', f'output:={bag}',
-                       '-p', 'metrics_period:=0.1')
+                       '-p', 'metrics_period:=0.1', '-p', 'start_timeout:=1.0')
     assert _matched(ros, [state_pub, reference_pub, *pressure_pubs]), evaluator.output()
+    # No command ever: after start_timeout the recorder subscribes to state anyway.
+    assert ros.spin_until(lambda: state_pub.get_subscription_count() > 0, 30), evaluator.output()
     reference = JointTrajectory(joint_names=[contract.JOINT_NAME])
     for k in range(300):
         point = JointTrajectoryPoint(positions=[0.25], velocities=[0.0], accelerations=[0.0],
@@ -434,6 +488,8 @@ def test_a_trial_without_commands_reports_the_missing_topic_and_no_index(ros, la
     assert report['metrics']['I_eu'] is None
     assert report['metrics']['samples'] == 300 and report['metrics']['unmatched_command'] == 300
     assert '/valve/command missing' in evaluator.output()
+    assert re.search(r'no message on .*/valve/command.* after 1 s: subscribing to state anyway',
+                     evaluator.output())
 
 
 def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
@@ -447,7 +503,7 @@ def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
                        '-p', 'metrics_period:=0.1', '-p', 'chunk_size:=65536',
                        '-p', 'valve.conductance_max:=2e-7')
     assert _matched(ros, publishers), evaluator.output()
-    _publish(publishers, 0, 2000)
+    _publish(ros, publishers, 0, 2000)
     _recorded(ros, diagnostics, 2000)
     evaluator.process.kill()
     evaluator.process.wait()

@@ -20,7 +20,9 @@ evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
 they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the cores).
 
-The trial ends when ``duration`` s of sample time have been recorded (in realtime counted
+State is subscribed last: in realtime once every other trial stream has delivered a message
+(at most ``start_timeout`` s), in lockstep once each has a matched publisher. The trial ends
+when ``duration`` s of sample time have been recorded (in realtime counted
 from the first sample at which the commands and the reference have arrived too:
 :meth:`pneumatic_eval.trial_end.TrialEnd.start`) and the pressures and commands have caught up (in
 realtime at most ``end_timeout`` s of wall time later; in lockstep a stream not there by
@@ -64,6 +66,9 @@ STREAMS = {stream.role: (stream.topic, stream.message_class(), stream.publisher_
 #: Lockstep: the streams whose publishers the recorder must have matched before it
 #: subscribes to state (and so lets the plant start).
 LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
+#: Realtime: the streams from which the recorder must have received a message before it
+#: subscribes to state (the contract's other trial streams).
+REALTIME_FIRST_ROLES = tuple(s.role for s in contract.STREAMS if s.trial and s.role != 'state')
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
 #: loses at most this much (docs/evaluation.md).
 CHUNK_DURATION = 0.5
@@ -114,9 +119,9 @@ class EvaluatorNode(Node):
         self._topics = {role: self.resolve_topic_name(topic)
                         for role, (topic, _, _) in STREAMS.items()}
         for role in STREAMS:
-            if not (role == 'state' and self._sim_time):
+            if role != 'state':
                 self._subscribe(role)
-        # Lockstep: state is subscribed last (:meth:`_subscribe_state_when_matched`).
+        # State is subscribed last (:meth:`_subscribe_state_when_ready`).
         self._gate_since = time.monotonic()
         self.create_timer(self.settings.take_period, self._take, clock=self._wall)
         self.create_timer(self.settings.metrics_period, self._on_metrics_timer, clock=self._wall)
@@ -144,21 +149,39 @@ class EvaluatorNode(Node):
         sub = PolledSubscription(self, msg_type, topic, contract.recorder_subscriber_qos())
         self._recorded[role], self._topics[role] = sub, sub.topic_name
 
-    def _subscribe_state_when_matched(self):
-        """Lockstep: subscribe to ``state`` once every stream of LOCKSTEP_FIRST_ROLES has a
-        matched publisher (or after ``end_timeout`` s, warning which has none).
+    def _waiting_for(self) -> list:
+        """The topics the state subscription waits for: lockstep, those of
+        LOCKSTEP_FIRST_ROLES without a matched publisher; realtime, those of
+        REALTIME_FIRST_ROLES without a message yet."""
+        if self._sim_time:
+            return [self._topics[role] for role in LOCKSTEP_FIRST_ROLES
+                    if self._recorded[role].publisher_count() == 0]
+        return [self._topics[role] for role in REALTIME_FIRST_ROLES
+                if self._last_stamp[role] is None]
 
-        The lockstep plant starts when ``lockstep_subscribers`` readers of state have
-        matched, and the reference and the first commands are not sent again once time
-        moves on: subscribed last, the recorder lets the trial start only when it can
-        receive them, so that what it records does not depend on how fast discovery ran."""
-        unmatched = [self._topics[role] for role in LOCKSTEP_FIRST_ROLES
-                     if self._recorded[role].publisher_count() == 0] if self._sim_time else []
-        if unmatched and time.monotonic() - self._gate_since < self.settings.end_timeout:
+    def _subscribe_state_when_ready(self):
+        """Subscribe to ``state`` last: the trial starts with the first state recorded.
+
+        Lockstep: once every stream of LOCKSTEP_FIRST_ROLES has a matched publisher (or
+        after ``end_timeout`` s, warning which has none). The lockstep plant starts when
+        ``lockstep_subscribers`` readers of state have matched, and the reference and the
+        first commands are not sent again once time moves on: subscribed last, the recorder
+        lets the trial start only when it can receive them, so that what it records does not
+        depend on how fast discovery ran.
+
+        Realtime: once a message of every stream of REALTIME_FIRST_ROLES has been received
+        (or after ``start_timeout`` s, warning which has not come). A publisher's first
+        message can reach a new recorder seconds after another's, and after a recorder was
+        killed several seconds after the match, whatever the trial's duration
+        (docs/evaluation.md): the trial then starts with every stream flowing."""
+        waiting = self._waiting_for()
+        timeout, what = ((self.settings.end_timeout, 'no publisher of') if self._sim_time
+                         else (self.settings.start_timeout, 'no message on'))
+        if waiting and time.monotonic() - self._gate_since < timeout:
             return
-        if unmatched:
-            self.get_logger().warn(f'no publisher of {", ".join(unmatched)} after '
-                                   f'{self.settings.end_timeout:g} s: subscribing to state anyway')
+        if waiting:
+            self.get_logger().warn(f'{what} {", ".join(waiting)} after {timeout:g} s: '
+                                   'subscribing to state anyway')
         self._subscribe('state')
 
     def _channel(self, role):
@@ -257,7 +280,7 @@ class EvaluatorNode(Node):
 
     def _on_housekeeping(self):
         if 'state' not in self._recorded:
-            self._subscribe_state_when_matched()
+            self._subscribe_state_when_ready()
         self._sim_time = self.get_clock().ros_time_is_active
         self._check_end()
 
@@ -299,6 +322,9 @@ class EvaluatorNode(Node):
         if self._finished:
             return
         self._decode_pending()
+        if 'state' not in self._recorded:
+            self._publish_waiting()
+            return
         if now < self._next_evaluation or not self.builder.count('state'):
             return
         started = time.perf_counter()
@@ -323,6 +349,21 @@ class EvaluatorNode(Node):
             self.diag_pub.publish(diagnostics.array(
                 self.get_clock().now().to_msg(),
                 diagnostics.status(f'{self.get_name()}: metrics', level, message, values)))
+        except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
+            pass
+
+    def _publish_waiting(self):
+        """/diagnostics while state is not yet subscribed: WARN, the streams waited for
+        (:meth:`_subscribe_state_when_ready`) and the messages recorded so far."""
+        waiting = self._waiting_for()
+        values = {f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())}
+        values['waiting_for'] = ', '.join(waiting)
+        try:
+            self.diag_pub.publish(diagnostics.array(
+                self.get_clock().now().to_msg(),
+                diagnostics.status(f'{self.get_name()}: metrics', diagnostics.WARN,
+                                   'trial not started: waiting for ' + ', '.join(waiting),
+                                   values)))
         except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
             pass
 

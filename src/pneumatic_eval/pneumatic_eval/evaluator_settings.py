@@ -35,6 +35,9 @@ SCHEMA = Schema(
           'so far may take', gt=0.0, lt_eq=1.0),
     Param('steady_state_after', 'double', 'time from the first sample after which max |e| '
           'counts as steady state (recorded in the bag)', 's', gt_eq=0.0, read_only=True),
+    Param('start_timeout', 'double', 'realtime: wall-clock time to wait, from the start, for '
+          'a message of every other trial stream before subscribing to state anyway', 's',
+          gt=0.0, finite=True, read_only=True),
     Param('end_timeout', 'double', 'wall-clock time to wait, once duration is reached, for '
           'the other streams to catch up', 's', gt=0.0, finite=True),
 ) + NODE_SCHEMA
@@ -54,6 +57,7 @@ class EvaluatorSettings:
     metrics_period: float
     metrics_cpu_share: float
     steady_state_after: float
+    start_timeout: float
     end_timeout: float
 
     @classmethod
