@@ -33,6 +33,17 @@
       initial_velocity: 0.0              # m/s (paper: at rest)
       initial_pressure_1: 3.5e5          # Pa absolute (ours: mid-way between p_atm and p_s)
       initial_pressure_2: 3.5e5          # Pa absolute (ours)
+      leakage_conductance: 0.0           # k, kg/(s Pa): leak k (p1 - p2) from chamber 1 to 2; 0 = off (ours)
     valve:
       voltage_max: 10.0                  # V, command range is [-voltage_max, voltage_max] (ours)
       conductance_max: 1.0e-7            # C_max, m^3/(s Pa): the paper's u at +voltage_max (ours)
+      # The effects of a real axis (docs/model.md), each off by default (ours):
+      dead_zone: 0.0                     # V, |V| <= dead_zone gives no flow; 0 = off
+      spool_time_constant: 0.0           # s, first-order spool lag per period; 0 = off
+      negative_conductance_ratio: 1.0    # C_max for V < 0 per C_max for V > 0; 1 = symmetric
+      transport_delay_samples: 0         # periods before a command takes effect; 0 = off
+    sensor:
+      position_noise: 0.0                # m, std dev of the Gaussian noise on y; 0 = off
+      pressure_noise: 0.0                # Pa, std dev of the noise on p1 and p2; 0 = off
+      position_resolution: 0.0           # m, quantisation step of y; 0 = off
+      pressure_resolution: 0.0           # Pa, quantisation step of p1 and p2; 0 = off

@@ -16,6 +16,7 @@ plant_node:
     realtime_loop: deadline      # deadline: sleep to absolute deadlines + short final spin | timer: rclpy timer
     deadline_spin_margin: 1.0e-4 # s before each deadline when the loop stops serving callbacks
     deadline_busy_wait: 2.0e-5   # s of that margin polled; before it the loop sleeps (time.sleep)
+    noise_seed: 0                # seed of the sensor noise (sensor.* in config/axis.yaml; off by default)
 
 driver_node:
   ros__parameters:
@@ -59,9 +60,8 @@ device_emulator:
     rate_hz: 1000.0              # sensor frames per second
     watchdog_timeout: 0.02       # s without a valid command -> valve 0 V, WATCHDOG_TRIPPED
     send_velocity: true          # frames carry the velocity (false: the driver estimates it)
-    position_noise: 0.0          # m, standard deviation of the position reading
-    pressure_noise: 0.0          # Pa, standard deviation of each pressure reading
-    seed: 0                      # of the noise
+    seed: 0                      # of the sensor noise (sensor.position_noise, sensor.pressure_noise
+                                 # in config/axis.yaml)
     duration: 0.0                # s of model time, 0 = until stopped
     status_period: 0.0           # s between status lines on stdout, 0 = none
     calibration:                 # the emulated sensors: counts = (value - offset) / scale

@@ -62,4 +62,23 @@ AXIS_SCHEMA = Schema(
           'V', gt=0.0),
     _axis('valve.conductance_max', 'C_max, the paper\'s u (sonic conductance) at '
           '+voltage_max', 'm^3/(s Pa)', gt=0.0),
+    # The effects of a real axis (docs/model.md), each off at its default.
+    _axis('valve.dead_zone', 'valve dead zone: |V| <= dead_zone gives no flow, a larger '
+          '|V| acts as |V| - dead_zone; below voltage_max; 0 = off', 'V', gt_eq=0.0),
+    _axis('valve.spool_time_constant', 'first-order lag of the spool, updated once per '
+          'period; 0 = off', 's', gt_eq=0.0),
+    _axis('valve.negative_conductance_ratio', 'C_max for V < 0 (chamber 2 to supply) per '
+          'C_max for V > 0; 1 = symmetric', gt=0.0),
+    Param('valve.transport_delay_samples', 'int', 'periods between a sample and the '
+          'command answering it taking effect; 0 = off', 'periods', gt_eq=0),
+    _axis('model.leakage_conductance', 'k, leak past the piston: k (p1 - p2) flows from '
+          'chamber 1 to chamber 2; 0 = off', 'kg/(s Pa)', gt_eq=0.0),
+    _axis('sensor.position_noise', 'standard deviation of the Gaussian noise on the '
+          'measured position; 0 = off', 'm', gt_eq=0.0),
+    _axis('sensor.pressure_noise', 'standard deviation of the Gaussian noise on each '
+          'measured pressure; 0 = off', 'Pa', gt_eq=0.0),
+    _axis('sensor.position_resolution', 'quantisation step of the measured position; '
+          '0 = off', 'm', gt_eq=0.0),
+    _axis('sensor.pressure_resolution', 'quantisation step of each measured pressure; '
+          '0 = off', 'Pa', gt_eq=0.0),
 )

@@ -4,8 +4,9 @@ A plain process (no ROS) that does what the rig's I/O board does, so that the ha
 path (driver_node) can run on loopback: every period it takes the newest valid command
 frame, runs its watchdog, advances the model (:class:`pneumatic_plant.simulator.Simulator`
 with config/axis.yaml) one period with the applied voltage held, and sends a sensor frame
-in raw counts (calibration and optional Gaussian noise of the ``device_emulator`` section
-of config/nodes.yaml).
+in raw counts (the calibration of the ``device_emulator`` section of config/nodes.yaml; the
+sensors' noise and resolution, ``sensor.*`` of config/axis.yaml, through
+:func:`pneumatic_plant.sensor_model.measure`).
 
     device_emulator [--params-file F] [--local-port 47300] [--watchdog-timeout 0.02] ...
 
@@ -16,7 +17,6 @@ not drift; a late wake-up advances the model over every elapsed period and sends
 """
 import argparse
 import math
-import random
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +28,7 @@ from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, load_parameters, read_file
 
 from . import device_protocol as protocol
+from . import sensor_model
 from .device_calibration import SensorCalibration
 from .model import AxisParameters
 from .simulator import Simulator
@@ -54,9 +55,8 @@ SCHEMA = Schema(
           'WATCHDOG_TRIPPED', 's', gt=0.0, finite=True),
     Param('send_velocity', 'bool', 'frames carry the velocity (false: the driver estimates '
           'it)'),
-    _non_negative('position_noise', 'standard deviation of the position reading', 'm'),
-    _non_negative('pressure_noise', 'standard deviation of each pressure reading', 'Pa'),
-    Param('seed', 'int', 'seed of the noise'),
+    Param('seed', 'int', 'seed of the sensor noise (sensor.position_noise, '
+          'sensor.pressure_noise of the axis)', bounds=sensor_model.SEED_RANGE),
     _non_negative('duration', 'model time to run; 0 = until stopped', 's'),
     _non_negative('status_period', 'time between status lines on stdout; 0 = none', 's'),
 )
@@ -75,9 +75,7 @@ class EmulatorSettings:
     rate_hz: float
     watchdog_timeout: float   # s without a valid command -> valve 0 V
     send_velocity: bool       # frames carry the model's velocity (HAS_VELOCITY)
-    position_noise: float     # m, standard deviation added to the position
-    pressure_noise: float     # Pa, standard deviation added to each pressure
-    seed: int
+    seed: int                 # of the sensor noise (axis sensor.*)
     duration: float           # s of model time, 0 = until stopped
     status_period: float      # s between status lines on stdout, 0 = none
 
@@ -115,7 +113,7 @@ class EmulatorCore:
         self.settings = settings
         self.transport = transport
         self.sim = Simulator(settings.axis, settings.period)
-        self.rng = random.Random(settings.seed)
+        self.sensors = sensor_model.Sensors(settings.axis, settings.seed)
         self.counters = EmulatorCounters()
         self.voltage = 0.0           # V applied to the valve
         self.enabled = False
@@ -186,14 +184,10 @@ class EmulatorCore:
         self.counters.frames_sent += 1
 
     def sensor_frame(self, now_s: float) -> protocol.SensorFrame:
-        """The frame for the current model state (raw counts, noise added)."""
+        """The frame for the current model state as the sensors read it (noise and
+        resolution of the axis's sensor.*, then raw counts)."""
         s, cal = self.settings, self.settings.calibration
-        y, velocity, p1, p2 = self.sim.state
-        if s.position_noise:
-            y += self.rng.gauss(0.0, s.position_noise)
-        if s.pressure_noise:
-            p1 += self.rng.gauss(0.0, s.pressure_noise)
-            p2 += self.rng.gauss(0.0, s.pressure_noise)
+        y, velocity, p1, p2 = self.sensors.read(self.sequence, self.sim.state)
         status = protocol.SensorStatus(0)
         if self.enabled:
             status |= protocol.SensorStatus.ENABLED

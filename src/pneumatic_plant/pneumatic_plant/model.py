@@ -9,7 +9,8 @@ the paper's control signal ``u`` (an effective sonic conductance, m^3/(s Pa)) by
     d2y/dt2 = (A1 p1 - A2 p2 - (A1 - A2) p_atm - F_fric(dy) + F_stop(y, dy)) / M   (3)
     dp1/dt = gamma / (V10 + A1 y)       * (R T m1 - A1 dy p1)                (4)
     dp2/dt = gamma / (V20 + A2 (L - y)) * (R T m2 + A2 dy p2)                (5)
-    m1, m2: ISO 6358 orifice flows through the valve, positive into the chamber (6), (7)
+    m1, m2: ISO 6358 orifice flows through the valve, positive into the chamber (6), (7),
+            less / plus the leak k (p1 - p2) from chamber 1 to chamber 2 (off: k = 0)
 
 For u > 0 the valve connects chamber 1 to supply and chamber 2 to exhaust; for u < 0 the
 other way round. F_stop is the end stops' contact force (positive towards +y). The rates in
@@ -60,11 +61,22 @@ class AxisParameters:
     initial_pressure_2: float       # Pa
     voltage_max: float              # V
     conductance_max: float          # C_max, m^3/(s Pa)
+    # The effects of a real axis (docs/model.md), each off at its default.
+    dead_zone: float = 0.0                  # V, valve dead zone
+    spool_time_constant: float = 0.0        # s, first-order spool lag
+    negative_conductance_ratio: float = 1.0  # C_max for u < 0, per C_max for u > 0
+    transport_delay_samples: int = 0        # periods between a sample and its command
+    leakage_conductance: float = 0.0        # k, kg/(s Pa): leak k (p1 - p2) from 1 to 2
+    position_noise: float = 0.0             # m, std dev of the measured position
+    pressure_noise: float = 0.0             # Pa, std dev of each measured pressure
+    position_resolution: float = 0.0        # m, quantisation step of the position
+    pressure_resolution: float = 0.0        # Pa, quantisation step of each pressure
 
     @classmethod
     def from_parameters(cls, values):
         """Build from a flat {ros_parameter_name: value} mapping and validate."""
-        kwargs = {f.name: require(values, PARAMETER_NAMES[f.name]) for f in fields(cls)}
+        kwargs = {f.name: require(values, PARAMETER_NAMES[f.name], f.type)
+                  for f in fields(cls)}
         params = cls(**kwargs)
         params.validate()
         return params
@@ -88,6 +100,8 @@ class AxisParameters:
             bad('supply_pressure', 'must exceed model.atmospheric_pressure')
         if self.piston_area_2 > self.piston_area_1:
             bad('piston_area_2', 'must not exceed model.piston_area_1 (the rod side)')
+        if not self.dead_zone < self.voltage_max:
+            bad('dead_zone', 'must be below valve.voltage_max')
         if not 0.0 <= self.initial_position <= self.stroke:
             bad('initial_position', 'must lie in [0, model.stroke]')
         for name in ('initial_pressure_1', 'initial_pressure_2'):
@@ -101,13 +115,18 @@ class AxisParameters:
 
     @cached_property
     def valve(self) -> 'Valve':
-        """The :class:`Valve` of these parameters (valve.voltage_max, valve.conductance_max)."""
-        return Valve(self.voltage_max, self.conductance_max)
+        """The :class:`Valve` of these parameters (valve.voltage_max, valve.conductance_max,
+        valve.negative_conductance_ratio)."""
+        return Valve(self.voltage_max, self.conductance_max, self.negative_conductance_ratio)
 
 
+_SECTIONS = {'valve': ('voltage_max', 'conductance_max', 'dead_zone', 'spool_time_constant',
+                       'negative_conductance_ratio', 'transport_delay_samples'),
+             'sensor': ('position_noise', 'pressure_noise', 'position_resolution',
+                        'pressure_resolution')}
 for _name in (f.name for f in fields(AxisParameters)):
-    PARAMETER_NAMES[_name] = ('valve.' if _name in ('voltage_max', 'conductance_max')
-                              else 'model.') + _name
+    PARAMETER_NAMES[_name] = next((section for section, names in _SECTIONS.items()
+                                   if _name in names), 'model') + '.' + _name
 del _name
 
 
@@ -116,32 +135,58 @@ class Valve:
     """The proportional valve's map between its voltage and the paper's control signal u.
 
     u = C_max * V / voltage_max: an effective sonic conductance in m^3/(s Pa), signed
-    (u > 0 connects chamber 1 to supply). Every voltage <-> u conversion of the suite goes
+    (u > 0 connects chamber 1 to supply); for V < 0 times ``negative_conductance_ratio``
+    (a valve whose two directions differ). Every voltage <-> u conversion of the suite goes
     through one of these, built from the parameter set (:attr:`AxisParameters.valve`, or
     a bag's own metadata offline). Works on floats and numpy arrays alike; no clamping.
     """
 
     voltage_max: float          # V: the valve's range is [-voltage_max, voltage_max]
     conductance_max: float      # C_max, m^3/(s Pa): u at +voltage_max
+    negative_conductance_ratio: float = 1.0   # |u| at -voltage_max, per C_max
 
     def conductance(self, voltage):
-        """u (m^3/(s Pa)) for a valve voltage (V): C_max * V / voltage_max."""
-        return self.conductance_max * voltage / self.voltage_max
+        """u (m^3/(s Pa)) for a valve voltage (V): :func:`valve_conductance`."""
+        return valve_conductance(self.voltage_max, self.conductance_max,
+                                 self.negative_conductance_ratio, voltage)
 
     def voltage(self, conductance):
         """The valve voltage (V) giving u = ``conductance`` (m^3/(s Pa)):
-        u * voltage_max / C_max (the inverse of :meth:`conductance`)."""
-        return conductance * self.voltage_max / self.conductance_max
+        :func:`valve_voltage`, the inverse of :meth:`conductance`."""
+        return valve_voltage(self.voltage_max, self.conductance_max,
+                             self.negative_conductance_ratio, conductance)
+
+
+def valve_conductance(voltage_max, conductance_max, negative_ratio, voltage):
+    """u (m^3/(s Pa)) for a valve voltage (V): C_max * V / voltage_max, times
+    ``negative_ratio`` where V < 0. Floats or numpy arrays; the maths of :class:`Valve`."""
+    u = conductance_max * voltage / voltage_max
+    if negative_ratio == 1.0:
+        return u
+    return u * (1.0 + (negative_ratio - 1.0) * (voltage < 0.0))
+
+
+def valve_voltage(voltage_max, conductance_max, negative_ratio, conductance):
+    """The valve voltage (V) giving u = ``conductance`` (m^3/(s Pa)): u * voltage_max /
+    C_max, divided by ``negative_ratio`` where u < 0 (the inverse of
+    :func:`valve_conductance`)."""
+    voltage = conductance * voltage_max / conductance_max
+    if negative_ratio == 1.0:
+        return voltage
+    return voltage / (1.0 + (negative_ratio - 1.0) * (conductance < 0.0))
 
 
 def voltage_to_conductance(params, voltage):
-    """The paper's u (m^3/(s Pa)) for a valve voltage (V): ``params.valve.conductance``."""
-    return params.valve.conductance(voltage)
+    """The paper's u (m^3/(s Pa)) for a valve voltage (V): what ``params.valve.conductance``
+    gives, from the fields (so that compiled code can call it too)."""
+    return valve_conductance(params.voltage_max, params.conductance_max,
+                             params.negative_conductance_ratio, voltage)
 
 
 def conductance_to_voltage(params, conductance):
     """Inverse of :func:`voltage_to_conductance` (no clamping): ``params.valve.voltage``."""
-    return params.valve.voltage(conductance)
+    return valve_voltage(params.voltage_max, params.conductance_max,
+                         params.negative_conductance_ratio, conductance)
 
 
 def flow_function(ratio, b, laminar_ratio):
@@ -175,12 +220,25 @@ def orifice_flow(params, conductance, p_from, p_to):
 
 
 def chamber_flows(params, u, p1, p2):
-    """(m1, m2): mass flows into chambers 1 and 2 (kg/s) for the paper's u (m^3/(s Pa))."""
+    """(m1, m2): mass flows into chambers 1 and 2 (kg/s) for the paper's u (m^3/(s Pa)),
+    the leak between them included (:func:`leakage_flow`)."""
     if u >= 0.0:
-        return (orifice_flow(params, u, params.supply_pressure, p1),
-                -orifice_flow(params, u, p2, params.atmospheric_pressure))
-    return (-orifice_flow(params, -u, p1, params.atmospheric_pressure),
-            orifice_flow(params, -u, params.supply_pressure, p2))
+        m1 = orifice_flow(params, u, params.supply_pressure, p1)
+        m2 = -orifice_flow(params, u, p2, params.atmospheric_pressure)
+    else:
+        m1 = -orifice_flow(params, -u, p1, params.atmospheric_pressure)
+        m2 = orifice_flow(params, -u, params.supply_pressure, p2)
+    if params.leakage_conductance:
+        leak = leakage_flow(params, p1, p2)
+        m1 -= leak
+        m2 += leak
+    return m1, m2
+
+
+def leakage_flow(params, p1, p2):
+    """Mass flow (kg/s) leaking past the piston from chamber 1 to chamber 2:
+    k (p1 - p2) with k = ``leakage_conductance`` (kg/(s Pa)); negative from 2 to 1."""
+    return params.leakage_conductance * (p1 - p2)
 
 
 def pneumatic_force(params, p1, p2):
@@ -268,7 +326,8 @@ def step_rates(params, state, u, horizon=0.0):
     """Upper estimates of the rates of the dynamics over the next ``horizon`` s.
 
     Per chamber i, the sensitivity of dp_i/dt to p_i through the valve flow and the
-    piston motion, ``gamma / V_i * (R T |u| rho0 (1 + |phi'(r_i)|) + A_i |dy|)``, taken at
+    piston motion, ``gamma / V_i * (R T |u| rho0 (1 + |phi'(r_i)|) + 2 R T k + A_i |dy|)``
+    (k the leakage conductance, which couples both chambers), taken at
     the worst point the state can reach within ``horizon``: the pressure moved towards its
     port pressure (p_s or p_atm) by |dp_i/dt| * horizon (phi' grows towards r = 1 and is
     largest on the laminar branch), the volume shrunk and the speed raised by what the
@@ -295,6 +354,7 @@ def step_rates(params, state, u, horizon=0.0):
     v1, v2 = chamber_volumes(params, y)
     b, r_lam = params.critical_pressure_ratio, params.laminar_pressure_ratio
     flow = abs(u) * params.air_density * params.gas_constant * params.temperature
+    leak = 2.0 * params.leakage_conductance * params.gas_constant * params.temperature
     gamma = params.adiabatic_index
     spring = gamma * (params.piston_area_1 ** 2 * p1 / v1 + params.piston_area_2 ** 2 * p2 / v2)
     transient = (params.viscous_friction / params.mass
@@ -308,7 +368,7 @@ def step_rates(params, state, u, horizon=0.0):
         travel = abs(dp) * horizon
         slope = flow_function_slope(_ratio(_towards(p, port, travel), port), b, r_lam)
         smallest = max(volume - area * reach, 0.01 * dead)
-        rate = gamma / smallest * (flow * (1.0 + slope) + area * speed)
+        rate = gamma / smallest * (flow * (1.0 + slope) + leak + area * speed)
         crosses = (p - travel <= b * port <= p + travel
                    or p - travel <= port / b <= p + travel)
         chambers.append((rate, abs(dp), crosses))

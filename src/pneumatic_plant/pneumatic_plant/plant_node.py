@@ -1,8 +1,10 @@
 """plant_node: the simulated pneumatic axis on the topic contract (docs/interfaces.md).
 
 Publishes one sample per period (``state`` + both chamber pressures, one stamp) from the
-integrated model (:class:`pneumatic_plant.simulator.Simulator`), and applies the latest
-valve command through a :class:`pneumatic_plant.command_guard.CommandGuard`.
+integrated model (:class:`pneumatic_plant.simulator.Simulator`) as the axis's sensors read
+it (:class:`pneumatic_plant.sensor_model.Sensors`: noise seeded by ``noise_seed``, drawn
+once per sample), and applies the latest valve command through a
+:class:`pneumatic_plant.command_guard.CommandGuard`.
 
 Clock modes (parameter ``clock_mode``):
 
@@ -39,6 +41,8 @@ from .command_guard import CommandGuard
 from .plant_settings import SCHEMA, PlantSettings
 from .realtime_loop import LoopTiming, OverloadCheck, wait_for_deadline
 from .sample_publisher import SamplePublisher
+from .model import pneumatic_force
+from .sensor_model import Sensors
 from .simulator import Simulator
 
 #: Realtime: publish times kept, by stamp, for the loop latency and to match commands (a
@@ -64,6 +68,7 @@ class PlantNode(Node):
         self.lockstep = settings.clock_mode == 'lockstep'
         self.period_ns = settings.period_ns
         self.sim = Simulator(settings.axis, self.period_ns * 1e-9)
+        self.sensors = Sensors(settings.axis, settings.noise_seed)
         self.guard = CommandGuard(settings.axis.voltage_max, settings.command_timeout)
 
         self.samples = SamplePublisher(self)
@@ -126,6 +131,7 @@ class PlantNode(Node):
     def _on_settings(self, settings):
         self.settings = settings
         self.sim.params = settings.axis
+        self.sensors.params = settings.axis
         self.guard.voltage_max = settings.axis.voltage_max
         self.guard.timeout = settings.command_timeout
 
@@ -135,10 +141,11 @@ class PlantNode(Node):
 
     # -- publishing ------------------------------------------------------------------
     def _publish_sample(self, index, stamp_ns):
-        y, velocity, p1, p2 = self.sim.state
+        y, velocity, p1, p2 = self.sensors.read(stamp_ns, self.sim.state)
         if self.clock_pub is not None:
             self.clock_pub.publish(cdr_encode.encode_clock(stamp_ns))
-        self.samples.publish(stamp_ns, y, velocity, self.sim.net_force(), p1, p2)
+        self.samples.publish(stamp_ns, y, velocity, pneumatic_force(self.settings.axis, p1, p2),
+                             p1, p2)
         self.sample_index, self.sample_stamp_ns = index, stamp_ns
         self.samples_published += 1
         if not self.lockstep:
@@ -299,6 +306,7 @@ class PlantNode(Node):
 
     def _on_reset(self, request, response):
         self.sim.reset()
+        self.sensors.forget()
         self.guard.reset()
         response.success = True
         response.message = 'axis reset to its initial state'

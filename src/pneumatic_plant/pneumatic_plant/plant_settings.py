@@ -12,6 +12,7 @@ from pneumatic_common.realtime import NODE_SCHEMA, realtime_settings
 
 from .axis_schema import AXIS_SCHEMA
 from .model import AxisParameters
+from .sensor_model import SEED_RANGE
 
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_LOOPS = ('deadline', 'timer')
@@ -42,6 +43,9 @@ SCHEMA = Schema(
     Param('deadline_busy_wait', 'double', 'part of deadline_spin_margin that is polled '
           '(before it the loop sleeps); at most deadline_spin_margin', 's', gt_eq=0.0,
           read_only=True),
+    Param('noise_seed', 'int', 'seed of the sensor noise (sensor.position_noise, '
+          'sensor.pressure_noise of the axis); the same seed gives the same noise',
+          bounds=SEED_RANGE, read_only=True),
 ) + NODE_SCHEMA
 OWN_PARAMETERS = SCHEMA.names()
 SCHEMA = SCHEMA + AXIS_SCHEMA
@@ -63,6 +67,7 @@ class PlantSettings:
     realtime_loop: str
     deadline_spin_margin: float
     deadline_busy_wait: float
+    noise_seed: int
     realtime_priority: int
     lock_memory: bool
     cpu_affinity: int

@@ -74,9 +74,13 @@ def test_the_axis_schema_describes_every_axis_parameter_with_its_si_unit():
             units['model.dead_volume_1'], units['valve.voltage_max'],
             units['valve.conductance_max']) == ('kg', 'm^2', 'Pa', 'm^3', 'V', 'm^3/(s Pa)')
     dimensionless = {'model.adiabatic_index', 'model.critical_pressure_ratio',
-                     'model.laminar_pressure_ratio'}
+                     'model.laminar_pressure_ratio', 'valve.negative_conductance_ratio'}
     assert {name for name, unit in units.items() if not unit} == dimensionless
-    assert all(p.type == 'double' and p.description and not p.read_only for p in AXIS_SCHEMA)
+    assert all(p.description and not p.read_only for p in AXIS_SCHEMA)
+    # a whole number of periods is an int; every other axis parameter a double
+    assert {p.name for p in AXIS_SCHEMA if p.type != 'double'} == {
+        'valve.transport_delay_samples'}
+    assert AXIS_SCHEMA['valve.transport_delay_samples'].type == 'int'
     AXIS_SCHEMA.validate(load_parameters('plant_node'))
 
 

@@ -152,8 +152,9 @@ def test_sensor_frames_carry_the_model_state_in_raw_counts():
 def test_noise_is_seeded_and_velocity_can_be_left_out():
     runs = []
     for _ in range(2):
-        emulator, link = make_emulator(position_noise=1e-4, pressure_noise=500.0, seed=3,
-                                       send_velocity=False)
+        emulator, link = make_emulator(**{'sensor.position_noise': 1e-4,
+                                          'sensor.pressure_noise': 500.0},
+                                       seed=3, send_velocity=False)
         for k in range(20):
             emulator.tick(k * 1e-3)
         runs.append([(f.position_raw, f.pressure_1_raw) for f in link.frames()])
