@@ -20,12 +20,52 @@ calls ``update(sample, reference, dt, preview)`` with ``preview`` = the ``points
 ``reference``), and the law implements ``_update(sample, reference, dt, preview)``. A sample
 is answered only once the reference covers its whole horizon. A law without a preview
 (``PREVIEW = None``: the paper's three) is called exactly as before, without it.
+
+**Fast kernel (optional).** A law may also expose its arithmetic as a pure function that
+numba compiles from the same source, for pneumatic_eval.fast_loop: :meth:`Controller.fast_kernel`
+returns a :class:`FastKernel`, or None (the default: such a law runs in the Python loop,
+pneumatic_eval.closed_loop, only). The paper's three compute every ``_update`` through
+their kernel, so the compiled and the Python path share one formula.
 """
 import math
+from collections.abc import Callable
 from dataclasses import fields
+from typing import Any, NamedTuple
 
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, require
+
+
+class FastKernel(NamedTuple):
+    """A law's arithmetic as a numba-compilable pure function, and its current inputs.
+
+    ``update(params, gains, memory, sample, reference, dt) -> (u, memory, terms)``: ``u``
+    the valve voltage (V, within the law's output limits), the new memory, and ``terms``
+    a tuple of floats in the order of :meth:`Controller.term_names` without ``invalid``
+    (so ending with ``saturated``, 1.0 or 0.0). ``sample``, ``reference``, ``dt`` are
+    those of :meth:`Controller.update`, always finite (the caller applies the invalid-input
+    rule of the module docstring, as :meth:`Controller.update` does). ``update`` and every
+    function in ``functions`` may use floats, ints, bools, tuples, NamedTuples, numpy
+    arrays and the ``math`` module only (no dataclass, enum, dict, None checks, closures,
+    ``*args``): numba.extending.register_jitable compiles them unchanged.
+
+    The readable model functions of pneumatic_plant.model that a kernel calls with
+    ``params`` are compiled too (pneumatic_plant.compiled.register); in compiled code
+    ``params`` is pneumatic_plant.compiled.as_tuple(params), a NamedTuple with the field
+    names of AxisParameters.
+    """
+
+    #: The pure update function (above).
+    update: Callable
+    #: The law's own model (pneumatic_plant.model.AxisParameters), or None when it has none.
+    params: Any
+    #: Gains, a NamedTuple or tuple of floats/ints/bools.
+    gains: Any
+    #: The law's memory now (a tuple; the initial memory after :meth:`Controller.reset`).
+    memory: tuple
+    #: The pure functions of this law's module the kernel calls, ``update`` first, for
+    #: numba.extending.register_jitable (pneumatic_plant.model's are registered apart).
+    functions: tuple
 
 
 class Controller:
@@ -57,6 +97,11 @@ class Controller:
     def preview(self):
         """(points, spacing_s) of the reference this law needs ahead, or None."""
         return self.PREVIEW
+
+    def fast_kernel(self) -> FastKernel | None:
+        """This law as a :class:`FastKernel` (current gains and memory), or None: the
+        default, a law that runs in the Python loop only."""
+        return None
 
     def update(self, sample, reference, dt, preview=None):
         """Valve voltage (V) and internal terms for one sample; see the module docstring."""

@@ -42,6 +42,7 @@ is converted to volts with model.conductance_to_voltage and clamped to
 """
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,7 +51,8 @@ from pneumatic_common.params import ConfigError, require
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp
+from .controller import (OUTPUT_LIMITS, Controller, FastKernel, check_finite,
+                         check_output_limits, clamp)
 
 
 def gains_from_poles(poles):
@@ -155,8 +157,54 @@ def reference_beta(params):
     return beta(params, 0.5 * params.stroke, p_mid, p_mid, 1)
 
 
+class FeedbackLinearizationKernelGains(NamedTuple):
+    """What :func:`fl_kernel` reads: k_a, k_v, k_y, the beta floor itself (beta_min,
+    m/s^3 per m^3/(s Pa): beta_min_fraction * :func:`reference_beta`), output limits (V)."""
+
+    k_a: float
+    k_v: float
+    k_y: float
+    beta_min: float
+    u_clamp_min: float
+    u_clamp_max: float
+
+
+def kernel_gains(params, gains: FeedbackLinearizationGains) -> FeedbackLinearizationKernelGains:
+    """The kernel form of validated ``gains`` for the law's model ``params``."""
+    return FeedbackLinearizationKernelGains(
+        gains.k_a, gains.k_v, gains.k_y, gains.beta_min_fraction * reference_beta(params),
+        gains.u_clamp_min, gains.u_clamp_max)
+
+
+def fl_kernel(params, gains, memory, sample, reference, dt):
+    """One update of eqs. (9)-(16), a pure function numba compiles unchanged.
+
+    :param params: the law's own model (AxisParameters, or its compiled NamedTuple).
+    :param gains: :class:`FeedbackLinearizationKernelGains`; ``memory``: () (none).
+    :returns: (u V, memory, terms in the order of :attr:`FeedbackLinearization.TERM_NAMES`
+        followed by ``saturated``).
+    """
+    g = gains
+    y, dy, p1, p2 = sample
+    y_d, dy_d, ddy_d, dddy_d = reference
+    ddy = model.acceleration(params, y, dy, p1, p2)
+    a = alpha(params, y, dy, p1, p2, ddy)
+    v = dddy_d + g.k_a * (ddy_d - ddy) + g.k_v * (dy_d - dy) + g.k_y * (y_d - y)
+    b = beta(params, y, p1, p2, 1 if v - a >= 0.0 else -1)
+    floored = b < g.beta_min
+    if floored:
+        b = g.beta_min
+    u_conductance = (v - a) / b
+    u_unsat = model.conductance_to_voltage(params, u_conductance)
+    u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+    saturated = 1.0 if u != u_unsat else 0.0
+    return u, memory, (y_d - y, ddy, a, b, v, u_conductance, u_unsat,
+                       1.0 if floored else 0.0, saturated)
+
+
 class FeedbackLinearization(Controller):
-    """Eqs. (9)-(16) with the controller's own model ``params`` (AxisParameters)."""
+    """Eqs. (9)-(16) by :func:`fl_kernel`, with the controller's own model ``params``
+    (AxisParameters)."""
 
     TERM_NAMES = ('error', 'ddy', 'alpha', 'beta', 'v', 'u_conductance', 'u_unsat',
                   'beta_floored')
@@ -165,26 +213,36 @@ class FeedbackLinearization(Controller):
         gains.validate()
         self.params = params
         self.gains = gains
-        self.beta_min = gains.beta_min_fraction * reference_beta(params)
         super().__init__()
 
+    @property
+    def beta_min(self) -> float:
+        """The floor of beta (m/s^3 per m^3/(s Pa)): beta_min_fraction * reference_beta."""
+        return self._kernel_gains().beta_min
+
+    def reset(self):
+        self._memory = ()
+
+    def _kernel_gains(self):
+        source = getattr(self, '_kernel_source', (None, None))
+        if source[0] is not self.params or source[1] is not self.gains:
+            self._kernel_source = (self.params, self.gains)
+            self._kernel = kernel_gains(self.params, self.gains)
+        return self._kernel
+
+    def fast_kernel(self) -> FastKernel:
+        """:func:`fl_kernel` with this law's model and gains (see
+        :class:`~pneumatic_controllers.controller.FastKernel`)."""
+        return FastKernel(fl_kernel, self.params, self._kernel_gains(), self._memory,
+                          (fl_kernel, alpha, beta, clamp))
+
     def _update(self, sample, reference, dt):
-        params, g = self.params, self.gains
-        y, dy, p1, p2 = sample
-        y_d, dy_d, ddy_d, dddy_d = reference
-        ddy = model.acceleration(params, y, dy, p1, p2)
-        a = alpha(params, y, dy, p1, p2, ddy)
-        v = dddy_d + g.k_a * (ddy_d - ddy) + g.k_v * (dy_d - dy) + g.k_y * (y_d - y)
-        b = beta(params, y, p1, p2, 1 if v - a >= 0.0 else -1)
-        floored = b < self.beta_min
-        if floored:
-            b = self.beta_min
-        u_conductance = (v - a) / b
-        u_unsat = model.conductance_to_voltage(params, u_conductance)
-        u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
-        return u, {'error': y_d - y, 'ddy': ddy, 'alpha': a, 'beta': b, 'v': v,
-                   'u_conductance': u_conductance, 'u_unsat': u_unsat,
-                   'beta_floored': float(floored), 'saturated': float(u != u_unsat)}
+        u, self._memory, terms = fl_kernel(self.params, self._kernel_gains(), self._memory,
+                                           sample, reference, dt)
+        return u, dict(zip(TERMS, terms))
+
+
+TERMS = FeedbackLinearization.TERM_NAMES + ('saturated',)
 
 
 def from_parameters(values):

@@ -22,6 +22,10 @@ then declares them with its descriptors (description, unit, range) and checks ea
 at start; a factory without one gets them declared without a descriptor. The paper's
 three carry one (``from_parameters.SCHEMA = SCHEMA``).
 
+A law may also offer a fast kernel (:meth:`pneumatic_controllers.controller.Controller.fast_kernel`,
+a :class:`~pneumatic_controllers.controller.FastKernel`): pneumatic_eval.fast_loop then runs
+it compiled; :func:`fast_kernel` asks a law for it. The paper's three offer one.
+
 The group is read once per process (installing a law needs a new process to see it).
 """
 import functools
@@ -30,6 +34,8 @@ from importlib.metadata import EntryPoint, entry_points
 
 from pneumatic_common.parameter_schema import Schema
 from pneumatic_common.params import ConfigError
+
+from .controller import FastKernel
 
 #: The entry-point group laws register in.
 GROUP = 'pneumatic_controllers.laws'
@@ -127,3 +133,21 @@ def schema(factory: Callable) -> Schema | None:
 def build(name: str, values: dict):
     """Law ``name`` built from flat parameter ``values`` (:func:`load`, then the factory)."""
     return load(name)(values)
+
+
+def fast_kernel(law) -> FastKernel | None:
+    """``law``'s :class:`FastKernel` (its ``fast_kernel()``), or None when it has none
+    (no such method, or it returns None: the law runs in the Python loop only).
+
+    :raises ConfigError: ``fast_kernel()`` returns something else than a FastKernel with a
+        callable ``update``.
+    """
+    method = getattr(law, 'fast_kernel', None)
+    kernel = method() if callable(method) else None
+    if kernel is None:
+        return None
+    if not isinstance(kernel, FastKernel) or not callable(kernel.update):
+        raise ConfigError(f'law {type(law).__name__}: fast_kernel() returned '
+                          f'{type(kernel).__name__}, not a pneumatic_controllers.controller.'
+                          'FastKernel with a callable update')
+    return kernel

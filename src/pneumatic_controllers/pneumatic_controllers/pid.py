@@ -35,14 +35,15 @@ jump of the output.
 import enum
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import (OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp,
-                         read_gains)
+from .controller import (OUTPUT_LIMITS, Controller, FastKernel, check_finite,
+                         check_output_limits, clamp, read_gains)
 
 
 class AntiwindupStrategy(enum.Enum):
@@ -150,9 +151,90 @@ class PidGains:
         return math.sqrt(self.d / self.i) if self.d > 0.0 else self.p / self.i
 
 
+#: Integer codes of :class:`AntiwindupStrategy` in :class:`PidKernelGains`.
+STRATEGY_CODES = {AntiwindupStrategy.NONE: 0, AntiwindupStrategy.BACK_CALCULATION: 1,
+                  AntiwindupStrategy.CONDITIONAL_INTEGRATION: 2}
+
+
+class PidKernelGains(NamedTuple):
+    """:class:`PidGains` as :func:`pid_kernel` reads them: floats, the strategy as its
+    :data:`STRATEGY_CODES` code, T_t of back-calculation resolved (s, inf when i = 0)."""
+
+    p: float
+    i: float
+    d: float
+    i_clamp_min: float
+    i_clamp_max: float
+    u_clamp_min: float
+    u_clamp_max: float
+    strategy: int
+    tracking_time: float
+    derivative_on_measurement: bool
+    derivative_filter_time_constant: float
+    error_deadband: float
+
+
+def kernel_gains(gains: PidGains) -> PidKernelGains:
+    """The kernel form of validated ``gains``."""
+    return PidKernelGains(
+        gains.p, gains.i, gains.d, gains.i_clamp_min, gains.i_clamp_max, gains.u_clamp_min,
+        gains.u_clamp_max, STRATEGY_CODES[gains.strategy], gains.tracking_time(),
+        bool(gains.derivative_on_measurement), gains.derivative_filter_time_constant,
+        gains.error_deadband)
+
+
+#: The kernel's memory before the first sample: (integral V, has a previous derivative
+#: input 0/1, that input m, filtered D term V).
+INITIAL_MEMORY = (0.0, 0.0, 0.0, 0.0)
+
+
+def pid_kernel(params, gains, memory, sample, reference, dt):
+    """One update of eq. (8) (module docstring), a pure function numba compiles unchanged.
+
+    :param params: unused (the PID has no model); any value.
+    :param gains: :class:`PidKernelGains`.
+    :param memory: (integral V, has_previous 0/1, previous derivative input m, D term V).
+    :returns: (u V, new memory, terms) with terms in the order of :attr:`Pid.TERM_NAMES`
+        followed by ``saturated``.
+    """
+    g = gains
+    y = sample[0]
+    error = reference[0] - y
+    if abs(error) <= g.error_deadband:
+        error = 0.0
+    integral, has_previous, previous, d_term = memory
+
+    signal = -y if g.derivative_on_measurement else error
+    if has_previous != 0.0 and dt > 0.0:
+        tf = g.derivative_filter_time_constant
+        d_term = (tf * d_term + g.d * (signal - previous)) / (tf + dt)
+    elif has_previous == 0.0:
+        d_term = 0.0
+
+    p_term = g.p * error
+    candidate = integral + g.i * error * dt
+    if g.i_clamp_min != 0.0 or g.i_clamp_max != 0.0:
+        candidate = clamp(candidate, g.i_clamp_min, g.i_clamp_max)
+    u_unsat = p_term + candidate + d_term
+    u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+
+    if g.strategy == 2:                     # conditional_integration
+        if u != u_unsat and error * u_unsat > 0.0:
+            candidate = integral
+            u_unsat = p_term + candidate + d_term
+            u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+    i_term = candidate
+    if g.strategy == 1:                     # back_calculation
+        candidate += dt / g.tracking_time * (u - u_unsat)
+
+    saturated = 1.0 if u != u_unsat else 0.0
+    return u, (candidate, 1.0, signal, d_term), (error, p_term, i_term, d_term, u_unsat,
+                                                 saturated)
+
+
 class Pid(Controller):
-    """Eq. (8) with the options of :class:`PidGains`. Memory: (integral V, previous
-    derivative input m, filtered D term V)."""
+    """Eq. (8) with the options of :class:`PidGains`, computed by :func:`pid_kernel`.
+    Memory: :data:`INITIAL_MEMORY`'s layout."""
 
     TERM_NAMES = ('error', 'p_term', 'i_term', 'd_term', 'u_unsat')
 
@@ -167,43 +249,26 @@ class Pid(Controller):
         self.gains = gains
 
     def reset(self):
-        self._memory = (0.0, None, 0.0)
+        self._memory = INITIAL_MEMORY
+
+    def _kernel_gains(self):
+        if getattr(self, '_gains_of_kernel', None) is not self.gains:
+            self._gains_of_kernel, self._kernel = self.gains, kernel_gains(self.gains)
+        return self._kernel
+
+    def fast_kernel(self) -> FastKernel:
+        """:func:`pid_kernel` with the current gains and memory (see
+        :class:`~pneumatic_controllers.controller.FastKernel`)."""
+        return FastKernel(pid_kernel, None, self._kernel_gains(), self._memory,
+                          (pid_kernel, clamp))
 
     def _update(self, sample, reference, dt):
-        g = self.gains
-        y = sample[0]
-        error = reference[0] - y
-        if abs(error) <= g.error_deadband:
-            error = 0.0
-        integral, previous, d_term = self._memory
+        u, self._memory, terms = pid_kernel(None, self._kernel_gains(), self._memory, sample,
+                                            reference, dt)
+        return u, dict(zip(TERMS, terms))
 
-        signal = -y if g.derivative_on_measurement else error
-        if previous is not None and dt > 0.0:
-            tf = g.derivative_filter_time_constant
-            d_term = (tf * d_term + g.d * (signal - previous)) / (tf + dt)
-        elif previous is None:
-            d_term = 0.0
 
-        p_term = g.p * error
-        candidate = integral + g.i * error * dt
-        if g.i_clamp_min != 0.0 or g.i_clamp_max != 0.0:
-            candidate = clamp(candidate, g.i_clamp_min, g.i_clamp_max)
-        u_unsat = p_term + candidate + d_term
-        u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
-
-        strategy = g.strategy
-        if strategy is AntiwindupStrategy.CONDITIONAL_INTEGRATION:
-            if u != u_unsat and error * u_unsat > 0.0:
-                candidate = integral
-                u_unsat = p_term + candidate + d_term
-                u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
-        i_term = candidate
-        if strategy is AntiwindupStrategy.BACK_CALCULATION:
-            candidate += dt / g.tracking_time() * (u - u_unsat)
-
-        self._memory = (candidate, signal, d_term)
-        return u, {'error': error, 'p_term': p_term, 'i_term': i_term, 'd_term': d_term,
-                   'u_unsat': u_unsat, 'saturated': float(u != u_unsat)}
+TERMS = Pid.TERM_NAMES + ('saturated',)
 
 
 def from_parameters(values):

@@ -26,14 +26,15 @@ The acceleration ddy is not measured: it comes from the measured pressures throu
 (model.acceleration) with the controller's own model parameters.
 """
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
 
-from .controller import (OUTPUT_LIMITS, Controller, check_finite, check_output_limits, clamp,
-                         read_gains)
+from .controller import (OUTPUT_LIMITS, Controller, FastKernel, check_finite,
+                         check_output_limits, clamp, read_gains)
 
 #: Field -> ROS parameter name where they differ (``lambda`` is a Python keyword).
 PARAMETER_RENAMES = {'lambda_': 'lambda'}
@@ -91,8 +92,53 @@ def sat(z):
     return -1.0 if z < -1.0 else 1.0 if z > 1.0 else z
 
 
+class SlidingModeKernelGains(NamedTuple):
+    """:class:`SlidingModeGains` as :func:`smc_kernel` reads them (``lam`` = lambda)."""
+
+    lam: float
+    k_s: float
+    phi: float
+    n0: float
+    d1: float
+    d2: float
+    u_clamp_min: float
+    u_clamp_max: float
+
+
+def kernel_gains(gains: SlidingModeGains) -> SlidingModeKernelGains:
+    """The kernel form of validated ``gains``."""
+    return SlidingModeKernelGains(gains.lambda_, gains.k_s, gains.phi, gains.n0, gains.d1,
+                                  gains.d2, gains.u_clamp_min, gains.u_clamp_max)
+
+
+def smc_kernel(params, gains, memory, sample, reference, dt):
+    """One update of eqs. (17)-(22), a pure function numba compiles unchanged.
+
+    :param params: the law's own model (AxisParameters, or its compiled NamedTuple) for
+        ddy from eq. (3).
+    :param gains: :class:`SlidingModeKernelGains`; ``memory``: () (the law has none).
+    :returns: (u V, memory, terms in the order of :attr:`SlidingMode.TERM_NAMES` followed
+        by ``saturated``).
+    """
+    g = gains
+    y, dy, p1, p2 = sample
+    y_d, dy_d, ddy_d, dddy_d = reference
+    lam = g.lam
+    ddy = model.acceleration(params, y, dy, p1, p2)
+    s = (ddy - ddy_d) + 2.0 * lam * (dy - dy_d) + lam * lam * (y - y_d)
+    u_s = -g.k_s * sat(s / g.phi)
+    u_eq = (dddy_d + g.d2 * ddy + g.d1 * dy - 2.0 * lam * (ddy - ddy_d)
+            - lam * lam * (dy - dy_d)) / g.n0
+    u_unsat = u_eq + u_s
+    u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
+    in_layer = 1.0 if abs(s) <= g.phi else 0.0
+    saturated = 1.0 if u != u_unsat else 0.0
+    return u, memory, (y_d - y, ddy, s, u_eq, u_s, u_unsat, in_layer, saturated)
+
+
 class SlidingMode(Controller):
-    """Eqs. (17)-(22); ``params`` (AxisParameters) only serves ddy from eq. (3)."""
+    """Eqs. (17)-(22) by :func:`smc_kernel`; ``params`` (AxisParameters) only serves ddy
+    from eq. (3)."""
 
     TERM_NAMES = ('error', 'ddy', 'S', 'u_eq', 'u_s', 'u_unsat', 'in_boundary_layer')
 
@@ -102,21 +148,27 @@ class SlidingMode(Controller):
         self.gains = gains
         super().__init__()
 
+    def reset(self):
+        self._memory = ()
+
+    def _kernel_gains(self):
+        if getattr(self, '_gains_of_kernel', None) is not self.gains:
+            self._gains_of_kernel, self._kernel = self.gains, kernel_gains(self.gains)
+        return self._kernel
+
+    def fast_kernel(self) -> FastKernel:
+        """:func:`smc_kernel` with this law's model and gains (see
+        :class:`~pneumatic_controllers.controller.FastKernel`)."""
+        return FastKernel(smc_kernel, self.params, self._kernel_gains(), self._memory,
+                          (smc_kernel, sat, clamp))
+
     def _update(self, sample, reference, dt):
-        g = self.gains
-        y, dy, p1, p2 = sample
-        y_d, dy_d, ddy_d, dddy_d = reference
-        lam = g.lambda_
-        ddy = model.acceleration(self.params, y, dy, p1, p2)
-        s = (ddy - ddy_d) + 2.0 * lam * (dy - dy_d) + lam * lam * (y - y_d)
-        u_s = -g.k_s * sat(s / g.phi)
-        u_eq = (dddy_d + g.d2 * ddy + g.d1 * dy - 2.0 * lam * (ddy - ddy_d)
-                - lam * lam * (dy - dy_d)) / g.n0
-        u_unsat = u_eq + u_s
-        u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
-        return u, {'error': y_d - y, 'ddy': ddy, 'S': s, 'u_eq': u_eq, 'u_s': u_s,
-                   'u_unsat': u_unsat, 'in_boundary_layer': float(abs(s) <= g.phi),
-                   'saturated': float(u != u_unsat)}
+        u, self._memory, terms = smc_kernel(self.params, self._kernel_gains(), self._memory,
+                                            sample, reference, dt)
+        return u, dict(zip(TERMS, terms))
+
+
+TERMS = SlidingMode.TERM_NAMES + ('saturated',)
 
 
 def from_parameters(values):

@@ -140,3 +140,25 @@ def test_a_law_without_a_config_section_takes_it_from_a_params_file(tmp_path):
     # named in the node's warning).
     smc = law_defaults('smc', argv)
     assert 'lamda' not in smc and smc == load_parameters('smc_node')
+
+
+def test_the_paper_laws_offer_their_kernel_and_a_plain_law_none():
+    for name in PAPER_LAWS:
+        law = laws.build(name, load_parameters(laws.section(name)))
+        kernel = laws.fast_kernel(law)
+        assert kernel.functions[0] is kernel.update
+        # the kernel is what _update computes: the same numbers from the same inputs
+        sample, reference = (0.24, 0.1, 3.6e5, 3.4e5), (0.25, 0.9, -5.0, -80.0)
+        u, memory, terms = kernel.update(kernel.params, kernel.gains, kernel.memory, sample,
+                                         reference, 0.0)
+        voltage, named = law.update(sample, reference, 0.0)
+        assert (u, terms) == (voltage, tuple(named[n] for n in law.term_names()[:-1]))
+    assert laws.fast_kernel(Ahead()) is None
+
+
+def test_a_fast_kernel_that_is_not_one_is_refused_naming_the_law():
+    class Odd(Ahead):
+        def fast_kernel(self):
+            return (print, None, (), ())
+    with pytest.raises(ConfigError, match='law Odd: fast_kernel\\(\\) returned tuple'):
+        laws.fast_kernel(Odd())
