@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 RUN := bash tools/with_env.sh
 
-.PHONY: setup build test demo bench clean
+.PHONY: setup build test demo bench study clean
 
 setup build:
 	@bash tools/setup.sh
@@ -15,6 +15,11 @@ demo: setup
 
 bench: setup
 	@$(RUN) ros2 run pneumatic_eval bench $(BENCH_ARGS)
+
+# The default robustness study (config/study.yaml) into $(STUDY_OUT); re-run: it resumes.
+STUDY_OUT ?= study_out
+study: setup
+	@$(RUN) ros2 run pneumatic_eval study config/study.yaml --out $(STUDY_OUT) $(STUDY_ARGS)
 
 clean:
 	rm -rf build install log

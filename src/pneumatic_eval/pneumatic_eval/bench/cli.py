@@ -1,8 +1,8 @@
 """bench: performance figures of this machine's 1 kHz loop, ours beside the naive way.
 
     ros2 run pneumatic_eval bench [--duration 60] [--controller smc] [--json FILE]
-        [--parts realtime,lockstep,offline,analysis,floor] [--load N] [--bag DIR]
-        [--keep DIR]
+        [--parts realtime,lockstep,offline,analysis,floor,study] [--load N] [--bag DIR]
+        [--keep DIR] [--study-trials N]
 
 Parts (docs/performance.md describes every figure, the targets and the JSON field names):
 
@@ -15,13 +15,16 @@ Parts (docs/performance.md describes every figure, the targets and the JSON fiel
 * ``analysis``: analyze's reader (bag_reader) on a synthetic bag of ``--bag-minutes`` at
   1 kHz, and rosbags deserializing every message it reads on the same bag (the baseline,
   for at most ``--rosbags-seconds`` s from the bag's start unless ``--rosbags-full``).
+* ``study``: :mod:`pneumatic_eval.bench.study`, the compiled trial of config/study.yaml:
+  trials per second on one core in this process, and on a local Dask cluster of 1 and of 2
+  workers (start-up, warm-up, the speed-up from 1 to 2) on its first ``--study-trials`` tasks.
 * ``floor``: :mod:`pneumatic_eval.bench.floor`, rclpy's own round trip, handshake
   rate and CPU in the loop's shape with no work in it: the timing and CPU targets are
   multiples of these (:mod:`pneumatic_eval.bench.report`).
 
 ``--load N`` runs N busy processes (:mod:`pneumatic_eval.bench.load`) through the parts
-that measure timing: realtime, lockstep and floor (run in that order, then offline and
-analysis without the load). The bench itself only listens to /diagnostics.
+that measure timing: realtime, lockstep and floor (run in that order, then offline,
+analysis and study without the load). The bench itself only listens to /diagnostics.
 """
 import argparse
 import json
@@ -37,6 +40,7 @@ from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers import laws
 
 from ..json_finite import finite
+from ..study.engine import EngineError
 from .load import BusyLoad, LoadError
 from .parts import run_analysis, run_lockstep, run_offline
 from .realtime import CONFIGS, NODE_ORDER, BenchError, run_realtime
@@ -44,7 +48,7 @@ from .report import check_targets, format_table
 from .stats import floor_ratios, load_average, realtime_ratios
 
 SCHEMA = 'pneumatic_axis.bench/1'
-PARTS = ('realtime', 'lockstep', 'offline', 'analysis', 'floor')
+PARTS = ('realtime', 'lockstep', 'offline', 'analysis', 'floor', 'study')
 PERIOD_NS = 1_000_000             # the plant's 1 kHz (checked against config at start)
 FLOOR_S = 10.0                    # s of each floor phase
 
@@ -71,6 +75,9 @@ def parse_args(argv):
                         help='N busy processes (normal priority) beside the realtime, '
                              'lockstep and floor parts (default 0; one per core: a machine '
                              'with half the CPU)')
+    parser.add_argument('--study-trials', type=int, default=600, metavar='N',
+                        help='study: tasks of config/study.yaml run on 1 and on 2 Dask '
+                             'workers (default 600)')
     parser.add_argument('--keep', type=Path, help='keep bags and logs in this directory')
     parser.add_argument('--set', action='append', default=[], metavar='ROLE:NAME:=VALUE',
                         help='realtime "ours": an extra parameter for a node role (repeatable), '
@@ -100,6 +107,8 @@ def parse_args(argv):
         parser.error('--duration must be > 0')
     if args.load < 0:
         parser.error('--load must be >= 0')
+    if args.study_trials < 1:
+        parser.error('--study-trials must be >= 1')
     return args
 
 
@@ -123,6 +132,11 @@ def run_bench(args, work_dir):
         print('bench: analysis reader ...', flush=True)
         figures['analysis'] = run_analysis(work_dir, args.bag_minutes, args.bag,
                                            None if args.rosbags_full else args.rosbags_seconds)
+    if 'study' in args.parts:
+        from .study import run_study_bench
+        print('bench: study trials (in process, then Dask with 1 and 2 workers) ...',
+              flush=True)
+        figures['study'] = run_study_bench(args.study_trials)
     if 'floor' in figures:
         figures['floor']['ratio'] = floor_ratios(figures)
     figures['machine']['load_average_end'] = load_average()
@@ -176,7 +190,7 @@ def main(argv=None):
         else:
             with tempfile.TemporaryDirectory(prefix='bench_') as tmp:
                 figures = run_bench(args, tmp)
-    except (BenchError, ConfigError, LoadError) as exc:
+    except (BenchError, ConfigError, EngineError, LoadError) as exc:
         print(f'bench: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:

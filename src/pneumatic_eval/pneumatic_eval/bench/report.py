@@ -238,6 +238,9 @@ def format_table(figures):
                      f'lockstep {_fmt(r.get("lockstep.realtime_factor"), 2)}x, CPU '
                      f'{_fmt(r.get("cpu.total"), 2)}x (with a recorder '
                      f'{_fmt(r.get("recorded.cpu.total"), 2)}x)')
+    if 'study' in figures:
+        from .study import format_lines
+        lines += format_lines(figures['study'])
     targets = figures['targets']
     checked = [t for t in targets if t['met'] is not None]
     lines.append(f'targets: {sum(t["met"] for t in checked)} of {len(checked)} met'
