@@ -305,3 +305,22 @@ def test_the_trials_every_law_failed_are_named():
     result = summary.summarize(table, [('pid', 'nominal'), ('fl', 'nominal')], 6)
     assert result['failed_for_every_law'] == {'nominal': [3, 4]}
     assert 'nominal: 2 trial(s) failed for every law' in summary.format_table(result)
+
+
+def test_the_nominal_point_of_a_study_gives_make_demos_figures():
+    """A study with nothing drawn runs each law on the nominal plant: the compiled loop's
+    trial is the one compare records in lockstep (samples 0 .. duration inclusive), so its
+    I(e,u) is the README's figure to the printed digit."""
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    spec = parsed(laws=['pid', 'fl', 'smc'], distributions={}, trials_per_law=1,
+                  trial={'profile': 'sine',
+                         'duration': 5.0})
+    settings, law_values = cli.settings_of(spec, default_files())
+    common = results.study_hash(spec, settings)
+    hashes = {law: results.law_hash(common, law, law_values[law]) for law in spec.laws}
+    for task in cli.make_tasks(spec, settings, law_values, hashes):
+        row = trial.run_trial(task)
+        figure = re.search(rf'^{task.law}\s+\S+\s+(\S+)\s', readme, re.M).group(1)
+        assert f'{row["I_eu"]:.4e}' == figure, (task.law, row['I_eu'], figure)

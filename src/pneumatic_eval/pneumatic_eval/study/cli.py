@@ -185,9 +185,14 @@ def _study(args, spec, settings, law_values, hashes, common, started) -> int:
             _run_here(run_trial, missing, lambda task, row: writer.add(row))
         elif missing:
             from .engine import run_tasks
+            # One trial of each law here first: it compiles each law's loop into numba's
+            # disk cache once, which the local workers then load instead of compiling it.
+            first_of_law = {}
+            for index, task in enumerate(missing):
+                first_of_law.setdefault(task.law, index)
             run_tasks(run_trial, missing, workers=args.workers, scheduler=args.scheduler,
                       on_result=lambda task, row: writer.add(row),
-                      progress=not args.no_progress)
+                      progress=not args.no_progress, warm_up=list(first_of_law.values()))
     except KeyboardInterrupt:
         writer.close()
         print(f'{PROG}: interrupted; {writer.written} new rows written into {args.out} '

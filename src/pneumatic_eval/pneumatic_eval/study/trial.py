@@ -125,7 +125,10 @@ def _loop(law):
 
 
 def _simulate(run, law, profile, plant, settings, seed):
-    return run(law, profile, plant, settings.duration, period=settings.period, seed=seed)
+    # Samples at 0, T, ..., duration inclusive: the trial the recorder cuts (its end stamp
+    # is recorded), so a study's nominal point gives make demo's figures.
+    return run(law, profile, plant, settings.duration + settings.period,
+               period=settings.period, seed=seed)
 
 
 def empty_row(task: TrialTask) -> dict:
