@@ -84,6 +84,18 @@ class Controller:
         """Forget the memory of previous samples."""
         self._memory = None
 
+    def _kernel_gains(self):
+        """The gains as the law's kernel takes them (:meth:`_build_kernel_gains`), built
+        again only when ``gains`` (or ``params``) has been replaced."""
+        params, gains = getattr(self, 'params', None), self.gains
+        cached = getattr(self, '_kernel_cache', None)
+        if cached is None or cached[0] is not params or cached[1] is not gains:
+            self._kernel_cache = cached = (params, gains, self._build_kernel_gains())
+        return cached[2]
+
+    def _build_kernel_gains(self):
+        raise NotImplementedError
+
     def carry_memory_from(self, other):
         """Continue from ``other``'s memory (a parameter change swaps in a new controller
         of the same kind without losing, for example, the PID integral)."""

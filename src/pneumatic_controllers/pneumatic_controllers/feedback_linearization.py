@@ -223,12 +223,8 @@ class FeedbackLinearization(Controller):
     def reset(self):
         self._memory = ()
 
-    def _kernel_gains(self):
-        source = getattr(self, '_kernel_source', (None, None))
-        if source[0] is not self.params or source[1] is not self.gains:
-            self._kernel_source = (self.params, self.gains)
-            self._kernel = kernel_gains(self.params, self.gains)
-        return self._kernel
+    def _build_kernel_gains(self):
+        return kernel_gains(self.params, self.gains)
 
     def fast_kernel(self) -> FastKernel:
         """:func:`fl_kernel` with this law's model and gains (see

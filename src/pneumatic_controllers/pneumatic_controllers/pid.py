@@ -251,10 +251,8 @@ class Pid(Controller):
     def reset(self):
         self._memory = INITIAL_MEMORY
 
-    def _kernel_gains(self):
-        if getattr(self, '_gains_of_kernel', None) is not self.gains:
-            self._gains_of_kernel, self._kernel = self.gains, kernel_gains(self.gains)
-        return self._kernel
+    def _build_kernel_gains(self):
+        return kernel_gains(self.gains)
 
     def fast_kernel(self) -> FastKernel:
         """:func:`pid_kernel` with the current gains and memory (see

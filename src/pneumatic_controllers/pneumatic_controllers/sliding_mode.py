@@ -151,10 +151,8 @@ class SlidingMode(Controller):
     def reset(self):
         self._memory = ()
 
-    def _kernel_gains(self):
-        if getattr(self, '_gains_of_kernel', None) is not self.gains:
-            self._gains_of_kernel, self._kernel = self.gains, kernel_gains(self.gains)
-        return self._kernel
+    def _build_kernel_gains(self):
+        return kernel_gains(self.gains)
 
     def fast_kernel(self) -> FastKernel:
         """:func:`smc_kernel` with this law's model and gains (see

@@ -37,19 +37,24 @@ from .trial import TrialSettings, TrialTask, run_trial
 PROG = 'study'
 
 
-def parse_args(argv):
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
-    parser.add_argument('spec', type=Path, help='the study spec (config/study.yaml: the default)')
-    parser.add_argument('--out', required=True, type=Path,
-                        help='output directory: new, empty, or this study\'s (resumed)')
+def add_engine_options(parser: argparse.ArgumentParser, params_file_help: str) -> None:
+    """--workers, --scheduler and --params-file, as study and tune take them."""
     parser.add_argument('--workers', type=int, default=None, metavar='N',
                         help='worker processes of the local cluster (default: one per core; '
                              '0: in this process, without Dask)')
     parser.add_argument('--scheduler', default=None, metavar='tcp://HOST:8786',
                         help='run on the Dask cluster of this scheduler instead')
     parser.add_argument('--params-file', action='append', default=[], type=Path,
-                        metavar='FILE', help='parameter file read after config/ (the nominal '
-                                             'model, the laws\' gains; repeatable)')
+                        metavar='FILE', help=params_file_help)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+    parser.add_argument('spec', type=Path, help='the study spec (config/study.yaml: the default)')
+    parser.add_argument('--out', required=True, type=Path,
+                        help='output directory: new, empty, or this study\'s (resumed)')
+    add_engine_options(parser, 'parameter file read after config/ (the nominal model, the '
+                               "laws' gains; repeatable)")
     parser.add_argument('--no-figures', action='store_true', help='summary only')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(argv)

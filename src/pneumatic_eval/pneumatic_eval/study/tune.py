@@ -47,6 +47,8 @@ import numpy as np
 from pneumatic_common.params import ConfigError, default_files, read_file
 from pneumatic_controllers import laws
 
+from .cli import add_engine_options
+
 PROG = 'tune'
 #: The gains tuned by default per law (its section's parameter names).
 DEFAULT_GAINS = {'pid': ('p', 'i', 'd'), 'fl': ('poles',), 'smc': ('lambda', 'k_s', 'phi')}
@@ -266,13 +268,8 @@ def parse_args(argv):
     parser.add_argument('--seed', type=int, default=None, help="default: the spec's seed")
     parser.add_argument('--saturation-weight', type=float, default=SATURATION_WEIGHT)
     parser.add_argument('--failure-weight', type=float, default=FAILURE_WEIGHT)
-    parser.add_argument('--workers', type=int, default=None, metavar='N',
-                        help='local Dask workers (default one per core; 0: in this process)')
-    parser.add_argument('--scheduler', default=None, metavar='tcp://HOST:8786',
-                        help='evaluate on the Dask cluster of this scheduler instead')
-    parser.add_argument('--params-file', action='append', default=[], type=Path,
-                        metavar='FILE', help="read after config/ (the nominal model, the "
-                                             "law's starting gains; repeatable)")
+    add_engine_options(parser, "read after config/ (the nominal model, the law's starting "
+                               'gains; repeatable)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(argv)
     if args.law not in laws.names():
