@@ -225,8 +225,12 @@ def test_realtime_drops_and_counts_commands_that_answer_no_recent_sample(ros, la
     collector = SampleCollector(ros, answer_latest=True)     # answers nothing itself
     plant = launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'command_timeout:=0.001',
                    '-p', 'diagnostics_period:=0.1')
+    # In realtime the plant takes commands best effort: one sent before the plant's reader
+    # has matched our writer is lost, though our writer may already see the reader. Wait for
+    # the plant's own side (its /diagnostics ``command_publishers``).
     assert ros.spin_until(lambda: collector.latest_stamp is not None
-                          and collector.command_pub.get_subscription_count() >= 1,
+                          and int((collector.plant_values() or {}).get(
+                              'command_publishers', 0)) >= 1,
                           timeout=30), plant.output()
     now = collector.latest_stamp
     for stamp in (now + 3600 * 1000 * MS, 0, now - 5000 * MS):

@@ -83,10 +83,9 @@ class PlantNode(Node):
         # one). Lockstep: reliable, because a lost command would be answered by the
         # controller's stale-timeout 0 V, stamped with that very sample: a wrong command in a
         # trial that must be deterministic (docs/performance.md).
-        self.create_subscription(JointState, contract.COMMAND_TOPIC, self._on_command,
-                                 contract.control_subscriber_qos(reliable=self.lockstep,
-                                                                   depth=100),
-                                 raw=True)
+        self._command_subscription = self.create_subscription(
+            JointState, contract.COMMAND_TOPIC, self._on_command,
+            contract.control_subscriber_qos(reliable=self.lockstep, depth=100), raw=True)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
 
         self.sample_index = 0           # k of the last published sample
@@ -342,6 +341,7 @@ class PlantNode(Node):
             'sample_time_s': (self.sample_stamp_ns or 0) * 1e-9,
             'sample_stamp_ns': self.sample_stamp_ns or 0,
             'commands_received': self.commands_received,
+            'command_publishers': self._command_subscription.get_publisher_count(),
             'commands_nonfinite': counters.nonfinite,
             'commands_malformed': self.malformed_commands,
             'commands_clamped': counters.clamped,
