@@ -346,11 +346,12 @@ def _publish(ros, publishers, first, last):
 
 
 def _recorded(ros, diagnostics, count):
-    """Wait until the evaluator reports ``count`` states and commands recorded (the two
-    streams come from two writers: one may arrive later than the other)."""
+    """Wait until the evaluator reports ``count`` states, pressures and commands recorded
+    (the streams come from four writers: one may arrive later than another)."""
+    topics = ('/state', '/valve/command', *('/' + t for t in contract.PRESSURE_TOPICS))
     assert ros.spin_until(lambda: all(
         diagnostics.value('evaluator_node', f'recorded {topic}') == str(count)
-        for topic in ('/state', '/valve/command')), timeout=30), diagnostics.latest
+        for topic in topics), timeout=30), diagnostics.latest
 
 
 def _matched(ros, publishers):
@@ -518,12 +519,14 @@ def test_a_bag_cut_by_kill_9_is_made_whole_by_repair_bag(ros, launch, tmp_path):
     assert 'repaired' in result.stdout and (bag / 'killed_0.mcap.cut').is_file()
     counts = recorded_counts(bag)
     # Every message of the cut file's complete chunks is back (what a scan of the cut file
-    # finds), and only the open chunk is lost: at most 64 KiB, ~650 of these messages.
+    # finds), and only the open chunk is lost: at most 64 KiB, ~650 states or commands or
+    # ~950 pressures (of the 2000 samples' 8000 messages, all recorded before the kill).
     cut = bag_reader.read_bag(bag / 'killed_0.mcap.cut')
     assert cut.truncated
     assert {t: counts.get(t, 0) for t in cut.message_counts} == cut.message_counts
-    recovered = counts['/state'] + counts['/valve/command']
-    assert 4000 - 700 < recovered < 4000, counts
+    topics = ('/state', '/valve/command', *('/' + t for t in contract.PRESSURE_TOPICS))
+    recovered = sum(counts.get(topic, 0) for topic in topics)
+    assert 8000 - 1000 < recovered < 8000, counts
     with open(mcap, 'rb') as f:
         assert make_reader(f, validate_crcs=True).get_summary().statistics.message_count == sum(
             counts.values())
