@@ -220,7 +220,7 @@ def rhs(k: PlantConstants, y: float, v: float, p1: float, p2: float, g: float,
 def chamber_rate(k: PlantConstants, p: float, dp: float, port: float, area: float,
                  volume: float, floor: float, flow: float, reach: float,
                  speed: float) -> tuple:
-    """(rate 1/s, settled, n) of one chamber: its rate in model.step_rates, whether it
+    """(rate 1/s, settled, n) of one chamber: its rate in step_rates.step_rates, whether it
     stays on the laminar branch, and the sub-steps its pressure-error and choke-crossing
     limits of :func:`~pneumatic_plant.simulator.substeps` ask for."""
     (_, _, _, _, _, _, _, _, _, _, gamma, _, _, _, _, _, rt, _, _, _, b, r_lam, inv_1mb,
@@ -275,7 +275,7 @@ def advance(k: PlantConstants, state: tuple, u: float) -> tuple:
     else:
         g, port1, port2 = -u * rho0, p_atm, p_s
     d1, d2, d3, d4 = rhs(k, y, v, p1, p2, g, port1, port2)
-    # substeps(): model.step_rates over the period, with the derivative at hand
+    # substeps(): step_rates.step_rates over the period, with the derivative at hand
     speed = v if v >= 0.0 else -v
     accel = d2 if d2 >= 0.0 else -d2
     reach = speed * t + 0.5 * accel * t * t

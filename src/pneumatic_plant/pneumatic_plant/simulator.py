@@ -3,7 +3,7 @@
 Each :meth:`Simulator.step` advances exactly one period with the valve voltage held
 (zero-order hold). Inside the period, classic fourth-order Runge-Kutta runs ``n`` equal
 sub-steps, ``n`` chosen at the start of the period by :func:`substeps` from the rates of
-the dynamics the state can reach within the period (:func:`pneumatic_plant.model.step_rates`):
+the dynamics the state can reach within the period (:func:`pneumatic_plant.step_rates.step_rates`):
 one sub-step while the valve is nearly closed or choked, more during fast pressure transients,
 while a small chamber sits on the laminar branch of the flow function, or when the piston
 meets an end stop. The choice depends only on the state and the voltage, so a run is
@@ -24,6 +24,7 @@ import math
 from collections.abc import Sequence
 
 from . import model, valve_dynamics
+from .step_rates import step_rates
 from .rk4 import (CHOKE_STEP_FRACTION, CONTACT_STEP_FACTOR, MAX_SUBSTEPS, PRESSURE_ERROR,
                   RATE_STEP_LIMIT, SETTLED_STEP_FACTOR, PlantConstants, advance, chamber_rate,
                   derivatives, plant_constants, rhs)
@@ -141,7 +142,7 @@ def substeps(params: model.AxisParameters, state: Sequence[float], u: float, per
     """The number n of RK4 sub-steps (h = period / n) for the next period: the readable
     form of the rule that :class:`Simulator` applies (its fast copy must agree with this).
 
-    With z = ``rate_step_limit`` and the rates of :func:`pneumatic_plant.model.step_rates`
+    With z = ``rate_step_limit`` and the rates of :func:`pneumatic_plant.step_rates.step_rates`
     over the period, h is the largest that satisfies all of
 
     - transient rate * h <= z (accuracy of pressure transients and of the mechanics);
@@ -158,7 +159,7 @@ def substeps(params: model.AxisParameters, state: Sequence[float], u: float, per
 
     at least 1, at most ``max_substeps``.
     """
-    rates = model.step_rates(params, state, u, period)
+    rates = step_rates(params, state, u, period)
     z = rate_step_limit
     n = max(1,
             math.ceil(period * rates.transient / z),

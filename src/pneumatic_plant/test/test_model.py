@@ -8,6 +8,7 @@ import pytest
 from pneumatic_common.params import load_parameters
 from pneumatic_plant import model
 from pneumatic_plant.model import AxisParameters
+from pneumatic_plant.step_rates import step_rates, stiffness
 
 
 @pytest.fixture(scope='module')
@@ -178,15 +179,15 @@ def test_valve_closed_and_piston_at_rest_is_an_equilibrium(axis):
 
 def test_step_rates_see_laminar_flow_and_end_stops(axis):
     u = axis.conductance_max
-    quiet = model.step_rates(axis, axis.initial_state(), 0.0, 1e-3)
+    quiet = step_rates(axis, axis.initial_state(), 0.0, 1e-3)
     assert quiet.contact == 0.0 and quiet.settled == 0.0
     assert quiet.transient < 100.0                       # one sub-step per ms is plenty
     # chamber 1 a hair below supply and chamber 2 at atmosphere: both on the laminar branch
-    settled = model.step_rates(axis, (0.3, 0.0, axis.supply_pressure * (1 - 2e-4),
+    settled = step_rates(axis, (0.3, 0.0, axis.supply_pressure * (1 - 2e-4),
                                       axis.atmospheric_pressure * (1 + 2e-4)), u, 1e-3)
     assert settled.settled > 1e3 and settled.contact == 0.0
     # the slope of the laminar branch, through the smallest chamber volume
-    at_stop = model.step_rates(axis, (0.0, 0.0, axis.atmospheric_pressure,
+    at_stop = step_rates(axis, (0.0, 0.0, axis.atmospheric_pressure,
                                       axis.supply_pressure), -u, 1e-3)
     laminar_slope = model.flow_function_slope(1.0, axis.critical_pressure_ratio,
                                               axis.laminar_pressure_ratio)
@@ -195,9 +196,9 @@ def test_step_rates_see_laminar_flow_and_end_stops(axis):
                                * laminar_slope)
     assert at_stop.contact >= math.sqrt(axis.end_stop_stiffness / axis.mass)
     # moving towards the stop at 1 m/s, 0.5 mm away: contact is within the period
-    approaching = model.step_rates(axis, (0.5e-3, -1.0, 3e5, 3e5), 0.0, 1e-3)
+    approaching = step_rates(axis, (0.5e-3, -1.0, 3e5, 3e5), 0.0, 1e-3)
     assert approaching.contact > math.sqrt(axis.end_stop_stiffness / axis.mass)
-    assert model.stiffness(axis, (0.5e-3, -1.0, 3e5, 3e5), 0.0, 1e-3) == max(
+    assert stiffness(axis, (0.5e-3, -1.0, 3e5, 3e5), 0.0, 1e-3) == max(
         approaching.transient, approaching.settled, approaching.contact)
 
 
