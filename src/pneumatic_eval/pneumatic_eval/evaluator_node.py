@@ -20,15 +20,10 @@ evaluated with the same function ``analyze`` uses offline and published on
 ``/diagnostics``. An evaluation that takes long (a long trial) spaces the next ones so that
 they use at most ``metrics_cpu_share`` of a core (2 %: the 1 kHz loop shares the cores).
 
-State is subscribed last: in realtime once every other trial stream has delivered a message
-(at most ``start_timeout`` s), in lockstep once each has a matched publisher. The trial ends
-when ``duration`` s of sample time have been recorded (in realtime counted
-from the first sample at which the commands and the reference have arrived too:
-:meth:`pneumatic_eval.trial_end.TrialEnd.start`) and the pressures and commands have caught up (in
-realtime at most ``end_timeout`` s of wall time later; in lockstep a stream not there by
-then is an error, exit 1), or on SIGINT/SIGTERM:
-the node then writes ``report.json`` (the final metrics, computed from exactly what the bag
-holds) into the bag directory, closes the bag (summary, metadata.yaml) and exits 0.
+State is subscribed last (:func:`pneumatic_eval.trial_end.state_waits_for`); the trial ends
+by the rule of :mod:`pneumatic_eval.trial_end`, or on SIGINT/SIGTERM: the node then writes
+``report.json`` (the final metrics, computed from exactly what the bag holds) into the bag
+directory, closes the bag (summary, metadata.yaml) and exits 0 (1: a lockstep stream late).
 
 A trial in which a contract topic is missing (:func:`pneumatic_eval.trial.completeness`:
 fewer than 10 % of the state samples matched) gets no index: ``I_eu`` null and the roles
@@ -57,18 +52,12 @@ from .mcap_recorder import BagRecorder, QosProfile, RecorderError
 from .polled_subscription import PolledSubscription
 from .receive_order import ReceiveOrder, lost_messages
 from .sample_blocks import add_block
-from .trial_end import TrialEnd
+from .trial_end import TrialEnd, state_waits_for
 
 #: role -> (topic, message class, the contract's offered QoS when no publisher is known),
 #: every stream of the contract (contract.STREAMS).
 STREAMS = {stream.role: (stream.topic, stream.message_class(), stream.publisher_qos)
            for stream in contract.STREAMS}
-#: Lockstep: the streams whose publishers the recorder must have matched before it
-#: subscribes to state (and so lets the plant start).
-LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
-#: Realtime: the streams from which the recorder must have received a message before it
-#: subscribes to state (the contract's other trial streams).
-REALTIME_FIRST_ROLES = tuple(s.role for s in contract.STREAMS if s.trial and s.role != 'state')
 #: s of log time after which the open chunk is written even below chunk_size: a SIGKILL
 #: loses at most this much (docs/evaluation.md).
 CHUNK_DURATION = 0.5
@@ -150,30 +139,16 @@ class EvaluatorNode(Node):
         self._recorded[role], self._topics[role] = sub, sub.topic_name
 
     def _waiting_for(self) -> list:
-        """The topics the state subscription waits for: lockstep, those of
-        LOCKSTEP_FIRST_ROLES without a matched publisher; realtime, those of
-        REALTIME_FIRST_ROLES without a message yet."""
-        if self._sim_time:
-            return [self._topics[role] for role in LOCKSTEP_FIRST_ROLES
-                    if self._recorded[role].publisher_count() == 0]
-        return [self._topics[role] for role in REALTIME_FIRST_ROLES
-                if self._last_stamp[role] is None]
+        """The topics the state subscription still waits for (:func:`trial_end.state_waits_for`)."""
+        roles = state_waits_for(self._sim_time,
+                                lambda role: self._recorded[role].publisher_count() > 0,
+                                lambda role: self._last_stamp[role] is not None)
+        return [self._topics[role] for role in roles]
 
     def _subscribe_state_when_ready(self):
-        """Subscribe to ``state`` last: the trial starts with the first state recorded.
-
-        Lockstep: once every stream of LOCKSTEP_FIRST_ROLES has a matched publisher (or
-        after ``end_timeout`` s, warning which has none). The lockstep plant starts when
-        ``lockstep_subscribers`` readers of state have matched, and the reference and the
-        first commands are not sent again once time moves on: subscribed last, the recorder
-        lets the trial start only when it can receive them, so that what it records does not
-        depend on how fast discovery ran.
-
-        Realtime: once a message of every stream of REALTIME_FIRST_ROLES has been received
-        (or after ``start_timeout`` s, warning which has not come). A publisher's first
-        message can reach a new recorder seconds after another's, and after a recorder was
-        killed several seconds after the match, whatever the trial's duration
-        (docs/evaluation.md): the trial then starts with every stream flowing."""
+        """Subscribe to ``state`` last, once :meth:`_waiting_for` is empty or after
+        ``end_timeout`` (lockstep) or ``start_timeout`` (realtime) s, warning which stream
+        has not come: the trial starts with the first state recorded."""
         waiting = self._waiting_for()
         timeout, what = ((self.settings.end_timeout, 'no publisher of') if self._sim_time
                          else (self.settings.start_timeout, 'no message on'))
@@ -345,25 +320,18 @@ class EvaluatorNode(Node):
             m, complete, recorder=self.recorder, topics=self._topics,
             lost=self.lost_messages(), max_lag_ns=self._order.max_lag_ns,
             undecodable=self.undecodable, warnings=self.loss_warnings(), final=final)
+        self._publish_status(level, message, values)
+
+    def _publish_waiting(self):
+        """/diagnostics while state is not yet subscribed (evaluator_report.waiting_status)."""
+        self._publish_status(*evaluator_report.waiting_status(self._waiting_for(),
+                                                              self.recorder))
+
+    def _publish_status(self, level, message, values):
         try:
             self.diag_pub.publish(diagnostics.array(
                 self.get_clock().now().to_msg(),
                 diagnostics.status(f'{self.get_name()}: metrics', level, message, values)))
-        except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
-            pass
-
-    def _publish_waiting(self):
-        """/diagnostics while state is not yet subscribed: WARN, the streams waited for
-        (:meth:`_subscribe_state_when_ready`) and the messages recorded so far."""
-        waiting = self._waiting_for()
-        values = {f'recorded {t}': n for t, n in sorted(self.recorder.counts().items())}
-        values['waiting_for'] = ', '.join(waiting)
-        try:
-            self.diag_pub.publish(diagnostics.array(
-                self.get_clock().now().to_msg(),
-                diagnostics.status(f'{self.get_name()}: metrics', diagnostics.WARN,
-                                   'trial not started: waiting for ' + ', '.join(waiting),
-                                   values)))
         except Exception:  # noqa: BLE001 - the context can shut down (Ctrl-C) at any moment
             pass
 

@@ -56,6 +56,15 @@ def metric_values(m: metrics.TrialMetrics, missing, topics: dict) -> dict:
             for name, value in values.items()}
 
 
+def waiting_status(waiting: list, recorder) -> tuple:
+    """(level, message, values) of the /diagnostics status before the trial starts: WARN,
+    the topics the state subscription waits for (``waiting_for``) and the messages
+    recorded so far."""
+    values = {f'recorded {t}': n for t, n in sorted(recorder.counts().items())}
+    values['waiting_for'] = ', '.join(waiting)
+    return diagnostics.WARN, 'trial not started: waiting for ' + ', '.join(waiting), values
+
+
 def status(m: metrics.TrialMetrics, complete, *, recorder, topics: dict, lost: dict,
            max_lag_ns: int, undecodable: int, warnings: list, final: bool = False) -> tuple:
     """(level, message, values) of the /diagnostics status of the trial so far: every metric

@@ -7,13 +7,40 @@ from the first sample at which the commands and the reference have arrived too:
 incomplete). :class:`pneumatic_eval.evaluator_node.EvaluatorNode` feeds it the state stamps
 and the last stamp of each stream, and finishes the recording on its verdict.
 """
-from typing import NamedTuple, Optional
+from typing import Callable, NamedTuple, Optional
+
+from pneumatic_common.contract import STREAMS
 
 #: The streams besides the state that I(e, u) needs; in realtime the trial's duration counts
 #: from the first sample at which each has arrived (the pressures come with the state).
 INDEX_ROLES = ('command', 'reference')
 #: The streams that must reach the end stamp before the trial ends.
 CATCH_UP_ROLES = ('pressure_1', 'pressure_2', 'command')
+#: Lockstep: the streams whose publishers the recorder must have matched before it
+#: subscribes to state (and so lets the plant start).
+LOCKSTEP_FIRST_ROLES = ('pressure_1', 'pressure_2', 'command', 'reference', 'clock')
+#: Realtime: the streams from which the recorder must have received a message before it
+#: subscribes to state (the contract's other trial streams).
+REALTIME_FIRST_ROLES = tuple(s.role for s in STREAMS if s.trial and s.role != 'state')
+
+
+def state_waits_for(lockstep: bool, has_publisher: Callable[[str], bool],
+                    has_message: Callable[[str], bool]) -> list:
+    """The roles the recorder's state subscription, made last, still waits for.
+
+    Lockstep: those of LOCKSTEP_FIRST_ROLES without a matched publisher. The lockstep plant
+    starts when ``lockstep_subscribers`` readers of state have matched, and the reference
+    and the first commands are not sent again once time moves on: subscribed last, the
+    recorder lets the trial start only when it can receive them, so that what it records
+    does not depend on how fast discovery ran.
+
+    Realtime: those of REALTIME_FIRST_ROLES without a message yet. A publisher's first
+    message can reach a new recorder seconds after another's, and after a recorder was
+    killed several seconds after the match, whatever the trial's duration
+    (docs/evaluation.md): the trial then starts with every stream flowing."""
+    if lockstep:
+        return [role for role in LOCKSTEP_FIRST_ROLES if not has_publisher(role)]
+    return [role for role in REALTIME_FIRST_ROLES if not has_message(role)]
 
 
 class Verdict(NamedTuple):
