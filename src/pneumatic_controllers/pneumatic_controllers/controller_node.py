@@ -11,11 +11,8 @@ reference covers that stamp (:class:`pneumatic_controllers.sample_sync.SampleSyn
 control law runs once for that sample and ``valve/command`` is published with the sample's
 stamp. Not on a timer: the plant's samples set the pace, in realtime and in lockstep.
 
-* A law with a preview (``PREVIEW = (points, spacing_s)``,
-  :mod:`pneumatic_controllers.controller`) also gets the reference at stamp + k spacing,
-  k = 0 .. points - 1; its sample waits until the reference covers that whole horizon, as
-  any sample waits for a reference covering its stamp.
-
+* A law with a preview (:mod:`pneumatic_controllers.controller`) gets the reference over
+  its horizon; its sample waits until the reference covers all of it.
 * A re-sent sample (same stamp; lockstep) gets the cached command again, the law's memory
   untouched, so two lockstep runs give the same command sequence.
 * A sample whose parts are not all in within ``controller.sync_timeout`` s (wall clock) is
