@@ -74,7 +74,7 @@ device_emulator:
 
 reference_node:
   ros__parameters:
-    profile: sine                # sine | hold | steps
+    profile: sine                # sine | hold | steps | multisine
     sine_amplitude: 0.15         # m (paper)
     sine_frequency: 1.0          # Hz (paper)
     sine_bias: 0.25              # m (paper)
@@ -82,6 +82,10 @@ reference_node:
     step_positions: [0.25, 0.35, 0.15, 0.25]  # m, targets in order
     step_dwell: 1.0              # s spent at each target, including the blend
     step_blend: 0.3              # s of septic (7th-order) blend between targets
+    multisine_frequencies: [0.1, 0.2, 0.3, 0.5, 0.8, 1.3]  # Hz, each a multiple of 1 mHz, Schroeder
+                                 # phases (config/excitation.yaml: the identification's)
+    multisine_amplitude: 0.2     # m: y spans bias +/- amplitude exactly
+    multisine_bias: 0.3          # m
     sample_period: 0.001         # s between trajectory points
     horizon: 0.1                 # s of trajectory in each message (0.2 s cost the controller
                                  # twice the decoding: docs/performance.md)
@@ -155,6 +159,10 @@ controller_node:
       diagnostics_decimation: 10   # publish internal terms every N-th sample
       lockstep_command_subscribers: 0  # lockstep: answer no sample before the command publisher has
                                    # matched this many subscriptions (compare: 2, plant + recorder)
+      dither_amplitude: 0.0        # V, identification dither: +/- this added to the law's command,
+                                   # then limited to valve.voltage_max; 0 = off (config/excitation.yaml)
+      dither_hold: 0.02            # s each dither value is held (a pseudo-random sign per interval)
+      dither_seed: 0               # seed of the dither sequence (a pure function of the sample stamp)
 
 evaluator_node:
   ros__parameters:

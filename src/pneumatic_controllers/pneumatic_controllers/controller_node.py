@@ -28,9 +28,10 @@ stamp. Not on a timer: the plant's samples set the pace, in realtime and in lock
 * A reference message goes into the buffer after the next answer, off the sample's path,
   unless a waiting sample needs it or the buffer ends within ``REFERENCE_DEFER_MARGIN_NS``
   of the last answered sample.
-* NaN/inf in a sample gives 0 V; an undecodable sample message is dropped; a malformed or
-  non-finite reference is rejected (each counted). Subscriptions are raw
-  (:mod:`pneumatic_common.cdr`).
+* NaN/inf in a sample gives 0 V; else, ``controller.dither_*`` on, the dither of the
+  sample's stamp is added (:class:`~.dither.Dither`, limited to valve.voltage_max). An
+  undecodable sample message is dropped; a malformed or non-finite reference is rejected
+  (each counted). Subscriptions are raw (:mod:`pneumatic_common.cdr`).
 * ``~/terms`` every ``controller.diagnostics_decimation``-th sample; counters on
   /diagnostics about once a second.
 * ``realtime_priority`` / ``lock_memory`` / ``cpu_affinity`` apply as in the plant
@@ -111,8 +112,7 @@ class ControllerNode(Node):
         self.counters = dict(samples_answered=0, invalid_samples=0, saturated_samples=0,
                              velocity_estimated=0, stale_events=0, memory_resets=0,
                              waits_for_reference=0, references_received=0,
-                             references_rejected=0,
-                             malformed_messages=0)
+                             references_rejected=0, malformed_messages=0)
         self._last_stamp = None
         self._last_answered_stamp_ns = 0   # stamp of the last sample answered (diagnostics)
         self._last_sample_wall = None
@@ -310,6 +310,7 @@ class ControllerNode(Node):
             points, spacing = self._preview
             preview = tuple(self.reference.sample(stamp + k * spacing) for k in range(points))
             voltage, terms = self.law.update(sample, preview[0], dt, preview)
+        voltage = settings.dither.add(voltage, stamp, terms['invalid'])
         self.sync.answered(stamp, voltage)
         self._publish_command(stamp, voltage)
         self.counters['samples_answered'] += 1

@@ -20,6 +20,7 @@ from pneumatic_plant.axis_schema import AXIS_SCHEMA
 
 from . import laws
 from .controller import Controller, preview_grid
+from .dither import OFF as DITHER_OFF, SCHEMA as DITHER_SCHEMA, Dither
 
 #: The ``law`` parameter's description (``ros2 param describe``).
 LAW_DESCRIPTION = f'the control law: a name of the entry-point group {laws.GROUP} (read-only)'
@@ -44,7 +45,8 @@ def law_defaults(law: str, argv: list[str]) -> dict:
 
 
 #: The ``controller.*`` settings every law runs with (config/nodes.yaml ``/**``), in the
-#: order of :class:`ControllerSettings`' fields; then every node's parameters and the axis
+#: order of :class:`ControllerSettings`' fields; then the dither's
+#: (:data:`pneumatic_controllers.dither.SCHEMA`), every node's parameters and the axis
 #: (:data:`pneumatic_plant.axis_schema.AXIS_SCHEMA`, config/axis.yaml). The law's own parameters
 #: are the law's to describe (:func:`node_schema`) and to validate (its factory raises
 #: ConfigError).
@@ -66,7 +68,7 @@ SCHEMA = Schema(
           'answered before the command publisher has matched this many subscriptions (the '
           'plant and the recorder: 2), so that every one of them receives every command',
           gt_eq=0, read_only=True),
-) + NODE_SCHEMA
+) + DITHER_SCHEMA + NODE_SCHEMA
 CONTROLLER_PARAMETERS = SCHEMA.names()[:6]
 SCHEMA = SCHEMA + AXIS_SCHEMA
 
@@ -100,6 +102,7 @@ class ControllerSettings:
     diagnostics_decimation: int
     lockstep_command_subscribers: int
     preview: tuple | None = None      # the law's (points, spacing_ns), controller.preview_grid
+    dither: Dither = DITHER_OFF       # added to the law's command (controller.dither_*)
 
     @classmethod
     def from_parameters(cls, values: dict, build_law) -> 'ControllerSettings':
@@ -114,4 +117,4 @@ class ControllerSettings:
             raise ConfigError(f'the law factory returned a {type(law).__name__}, not a '
                               'pneumatic_controllers.controller.Controller')
         return cls(law, *(checked[name] for name in CONTROLLER_PARAMETERS),
-                   preview=preview_grid(law))
+                   preview=preview_grid(law), dither=Dither.from_parameters(values))

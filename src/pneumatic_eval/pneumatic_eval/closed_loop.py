@@ -2,8 +2,10 @@
 
 Sample k is the state at t_k = k * period as the sensors report it (pneumatic_plant.sensor_model:
 noise and quantisation, off by default); the controller answers it with the reference at
-t_k, and the voltage goes through the valve (Simulator.step: delay line, range, dead zone,
-spool lag, conductance) and is held over [t_k, t_{k+1}] (what plant_node does in lockstep).
+t_k (plus, when given, the dither of stamp k * period_ns, :mod:`pneumatic_controllers.dither`:
+what controller_node adds), and the voltage goes through the valve (Simulator.step: delay
+line, range, dead zone, spool lag, conductance) and is held over [t_k, t_{k+1}] (what
+plant_node does in lockstep).
 Times are computed as the nodes compute them (integer-ns stamps; t_k = stamp / 1e9,
 dt = period_ns * 1e-9), so a lockstep run over ROS gives the same commands bit for bit.
 pneumatic_eval.fast_loop.run_fast is the same loop compiled.
@@ -36,6 +38,10 @@ class LoopResult:
     voltage: np.ndarray
     terms: dict
     failure: str | None = None
+    #: With ``run(..., measured=True)``: per sample (y m, dy m/s, p1 Pa, p2 Pa) as the
+    #: sensors reported it (the plant's published sample; before any velocity estimator),
+    #: an array (steps, 4); else None.
+    measured: np.ndarray | None = None
 
     @property
     def saturated(self) -> np.ndarray:
@@ -96,7 +102,8 @@ def failure_message(done: int, period_ns: int) -> str:
 
 def run(controller: Any, profile: Any, params: AxisParameters, duration: float,
         period: float = 1e-3, initial_state: Any = None,
-        velocity_estimator: Any = None, seed: int = 0) -> LoopResult:
+        velocity_estimator: Any = None, seed: int = 0, dither: Any = None,
+        measured: bool = False) -> LoopResult:
     """Simulate ``duration`` s; returns a :class:`LoopResult`.
 
     :param controller: any control law of pneumatic_controllers (``update(sample,
@@ -110,6 +117,10 @@ def run(controller: Any, profile: Any, params: AxisParameters, duration: float,
         the simulated velocity (a rig that measures position only).
     :param seed: seed of the sensor noise (pneumatic_plant.sensor_model.Sensors: numpy's
         ``RandomState(seed)`` stream, as plant_node draws it); an integer in [0, 2**32).
+    :param dither: a :class:`pneumatic_controllers.dither.Dither` added to each command
+        (:meth:`~pneumatic_controllers.dither.Dither.add`, as controller_node adds it), or
+        None.
+    :param measured: also return the sensors' samples (:attr:`LoopResult.measured`).
     """
     period_ns = round(period * 1e9)
     simulator = Simulator(params, period_ns * 1e-9)
@@ -120,15 +131,20 @@ def run(controller: Any, profile: Any, params: AxisParameters, duration: float,
     sensors = sensor_model.Sensors(params, seed)
     y, voltage = np.full(steps, math.nan), np.full(steps, math.nan)
     terms = {name: np.full(steps, math.nan) for name in controller.term_names()}
+    samples = np.full((steps, 4), math.nan) if measured else None
     state = simulator.state
     failure = None
     for k in range(steps):
         dt = period_ns * 1e-9 if k else 0.0
         ref = tuple(references[k])
         sample = sensors.read(k, state)
+        if measured:
+            samples[k] = sample
         if velocity_estimator is not None:
             sample = (sample[0], velocity_estimator.update(sample[0], dt), sample[2], sample[3])
         u, values = controller.update(sample, ref, dt)
+        if dither is not None:
+            u = dither.add(u, k * period_ns, values['invalid'])
         voltage[k] = u
         for name, value in values.items():
             terms[name][k] = value
@@ -138,4 +154,4 @@ def run(controller: Any, profile: Any, params: AxisParameters, duration: float,
             failure = failure_message(k + 1, period_ns)
             break
     y_d = reference[:, 0].copy()
-    return LoopResult(t.copy(), y_d, y, y_d - y, voltage, terms, failure)
+    return LoopResult(t.copy(), y_d, y, y_d - y, voltage, terms, failure, samples)
