@@ -25,6 +25,7 @@ setup(
             'repair_bag = pneumatic_eval.bag_repair:main',
             'study = pneumatic_eval.study.cli:main',
             'tune = pneumatic_eval.study.tune:main',
+            'identify = pneumatic_eval.identification.cli:main',
         ],
     },
 )
