@@ -131,6 +131,8 @@ smc_node:
     n0: 926.8                    # m/(s^3 V)
     d1: 405.8                    # 1/s^2
     d2: 17.27                    # 1/s
+    nominal_model: gains         # gains: n0, d1, d2 above | axis: from the axis model, linearised
+                                 # at mid-stroke (an identified rig's model reaches u_eq too)
     u_clamp_min: -10.0           # V
     u_clamp_max: 10.0            # V
 

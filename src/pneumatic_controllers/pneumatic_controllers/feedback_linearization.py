@@ -157,6 +157,20 @@ def reference_beta(params):
     return beta(params, 0.5 * params.stroke, p_mid, p_mid, 1)
 
 
+def third_order_model(params) -> tuple[float, float, float]:
+    """(n0 m/(s^3 V), d1 1/s^2, d2 1/s) of the linear third-order model
+    y''' = -d2 y'' - d1 y' + n0 u of eq. (22), from the axis ``params``: eqs. (11)-(15)
+    linearised at rest at mid-stroke with both chambers at (p_s + p_atm) / 2, u the valve
+    voltage (per volt past any dead zone): d1 and d2 from alpha, n0 from beta of branch
+    u >= 0 times the conductance per volt. Sliding mode's ``nominal_model: axis``."""
+    y0 = 0.5 * params.stroke
+    p_mid = 0.5 * (params.supply_pressure + params.atmospheric_pressure)
+    d1 = -alpha(params, y0, 1.0, p_mid, p_mid, 0.0)
+    d2 = -alpha(params, y0, 0.0, p_mid, p_mid, 1.0)
+    n0 = beta(params, y0, p_mid, p_mid, 1) * model.voltage_to_conductance(params, 1.0)
+    return n0, d1, d2
+
+
 class FeedbackLinearizationKernelGains(NamedTuple):
     """What :func:`fl_kernel` reads: k_a, k_v, k_y, the beta floor itself (beta_min,
     m/s^3 per m^3/(s Pa): beta_min_fraction * :func:`reference_beta`), output limits (V)."""

@@ -19,8 +19,12 @@ u_eq makes dS/dt = 0 for the nominal third-order plant
 
     y''' = -d2 y'' - d1 y' + n0 u                                                  (22)
 
-(the paper prints y_2 for the position). n0 (m/(s^3 V)), d1 (1/s^2), d2 (1/s) are those of
-ref. [2], whose u is taken to be the valve voltage; the paper's printed saturation
+(the paper prints y_2 for the position). n0 (m/(s^3 V)), d1 (1/s^2), d2 (1/s) are by default
+(``nominal_model: gains``) the parameters of that name, the paper's numbers from its ref. [2],
+whose u is taken to be the valve voltage; with ``nominal_model: axis`` they follow from the
+law's own axis model (:func:`.feedback_linearization.third_order_model`: eqs. (11)-(15)
+linearised at mid-stroke), so that a model identified from a rig (docs/identification.md)
+reaches u_eq too; the paper's printed saturation
 "-1e-7 to 3.5e7" is read as a typo, and u is clamped to [u_clamp_min, u_clamp_max] (V).
 The acceleration ddy is not measured: it comes from the measured pressures through eq. (3)
 (model.acceleration) with the controller's own model parameters.
@@ -35,9 +39,13 @@ from pneumatic_plant.model import AxisParameters
 
 from .controller import (OUTPUT_LIMITS, Controller, FastKernel, check_finite,
                          check_output_limits, clamp, read_gains)
+from .feedback_linearization import third_order_model
 
 #: Field -> ROS parameter name where they differ (``lambda`` is a Python keyword).
 PARAMETER_RENAMES = {'lambda_': 'lambda'}
+
+#: Where eq. (22)'s n0, d1, d2 come from: the parameters of that name, or the axis model.
+NOMINAL_MODELS = ('gains', 'axis')
 
 #: smc_node's parameters (config/nodes.yaml ``smc_node``), described once: the law's
 #: schema (``from_parameters.SCHEMA``); the output limits' rules are
@@ -54,12 +62,16 @@ SCHEMA = Schema(
           finite=True),
     Param('d2', 'double', 'd2, acceleration coefficient of the nominal model (eq. 22)', '1/s',
           finite=True),
+    Param('nominal_model', 'string', 'where n0, d1, d2 come from: gains (the parameters '
+          'n0, d1, d2) or axis (the law\'s axis model linearised at mid-stroke)',
+          one_of=NOMINAL_MODELS),
 ) + OUTPUT_LIMITS
 
 
 @dataclass(frozen=True)
 class SlidingModeGains:
-    """lambda (1/s), k_s (V), phi (m/s^2), nominal model n0, d1, d2, output limits (V)."""
+    """lambda (1/s), k_s (V), phi (m/s^2), nominal model n0, d1, d2, output limits (V), and
+    ``nominal_model``: 'gains' (n0, d1, d2 as given) or 'axis' (from the law's axis model)."""
 
     lambda_: float
     k_s: float
@@ -69,6 +81,7 @@ class SlidingModeGains:
     d2: float
     u_clamp_min: float = -10.0
     u_clamp_max: float = 10.0
+    nominal_model: str = 'gains'
 
     @classmethod
     def from_parameters(cls, values, voltage_max=None):
@@ -84,6 +97,9 @@ class SlidingModeGains:
                 raise ConfigError(f'parameter "{name}" = {getattr(self, field)!r}: must be > 0')
         if self.k_s < 0.0:
             raise ConfigError(f'parameter "k_s" = {self.k_s!r}: must be >= 0')
+        if self.nominal_model not in NOMINAL_MODELS:
+            raise ConfigError(f'parameter "nominal_model" = {self.nominal_model!r}: must be '
+                              f'one of {", ".join(NOMINAL_MODELS)}')
         check_output_limits(self.u_clamp_min, self.u_clamp_max, voltage_max)
 
 
@@ -105,10 +121,13 @@ class SlidingModeKernelGains(NamedTuple):
     u_clamp_max: float
 
 
-def kernel_gains(gains: SlidingModeGains) -> SlidingModeKernelGains:
-    """The kernel form of validated ``gains``."""
-    return SlidingModeKernelGains(gains.lambda_, gains.k_s, gains.phi, gains.n0, gains.d1,
-                                  gains.d2, gains.u_clamp_min, gains.u_clamp_max)
+def kernel_gains(gains: SlidingModeGains, params=None) -> SlidingModeKernelGains:
+    """The kernel form of validated ``gains``; with ``nominal_model`` 'axis', n0, d1, d2 of
+    the axis model ``params`` (:func:`.feedback_linearization.third_order_model`)."""
+    n0, d1, d2 = (third_order_model(params) if gains.nominal_model == 'axis'
+                  else (gains.n0, gains.d1, gains.d2))
+    return SlidingModeKernelGains(gains.lambda_, gains.k_s, gains.phi, n0, d1, d2,
+                                  gains.u_clamp_min, gains.u_clamp_max)
 
 
 def smc_kernel(params, gains, memory, sample, reference, dt):
@@ -137,8 +156,8 @@ def smc_kernel(params, gains, memory, sample, reference, dt):
 
 
 class SlidingMode(Controller):
-    """Eqs. (17)-(22) by :func:`smc_kernel`; ``params`` (AxisParameters) only serves ddy
-    from eq. (3)."""
+    """Eqs. (17)-(22) by :func:`smc_kernel`; ``params`` (AxisParameters) serves ddy from
+    eq. (3) and, with ``nominal_model: axis``, n0, d1, d2."""
 
     TERM_NAMES = ('error', 'ddy', 'S', 'u_eq', 'u_s', 'u_unsat', 'in_boundary_layer')
 
@@ -152,7 +171,7 @@ class SlidingMode(Controller):
         self._memory = ()
 
     def _build_kernel_gains(self):
-        return kernel_gains(self.gains)
+        return kernel_gains(self.gains, self.params)
 
     def fast_kernel(self) -> FastKernel:
         """:func:`smc_kernel` with this law's model and gains (see

@@ -79,3 +79,41 @@ def test_bad_parameters_name_themselves(change, name):
     values = dict(load_parameters('smc_node'), **change)
     with pytest.raises(ConfigError, match=f'"{name}"'):
         SlidingModeGains.from_parameters(values, voltage_max=10.0)
+
+
+def test_the_axis_model_gives_n0_d1_d2_of_the_linearised_axis_by_hand(axis, gains):
+    # Mid-stroke, both chambers at (p_s + p_atm) / 2 = 3.5e5 Pa, at rest (eqs. 11-15):
+    # d2 = B / M, d1 = gamma p0 (A1^2 / V1 + A2^2 / V2) / M, and n0 = gamma R T (A1 m1 / V1
+    # - A2 m2 / V2) / M per volt, chamber 1 filling from p_s (ratio 0.5833, just above
+    # b = 0.582: subsonic), chamber 2 exhausting to p_atm (ratio 0.286: choked).
+    gamma, rt, p0, ps, pa, b = 1.4, 287.05 * 293.15, 3.5e5, 6e5, 1e5, 0.582
+    volume = 1.5e-5 + A * 0.3
+    per_volt = 1e-7 / 10.0 * 1.204                       # C_max / V_max * rho0
+    m1 = per_volt * ps * math.sqrt(1.0 - ((p0 / ps - b) / (1.0 - b)) ** 2)
+    m2 = -per_volt * p0 * 1.0
+    n0 = gamma * rt * (A * m1 / volume - A * m2 / volume) / M
+    d1 = gamma * p0 * 2.0 * A * A / volume / M
+    kernel = SlidingMode(axis, replace(gains, nominal_model='axis'))._kernel_gains()
+    assert (kernel.n0, kernel.d1, kernel.d2) == pytest.approx((n0, d1, B / M), rel=1e-9)
+    assert kernel.n0 == pytest.approx(702.8, rel=1e-3)    # the order of the paper's 926.8
+    # 'gains' (the default) keeps the parameters n0, d1, d2 whatever the axis
+    paper = SlidingMode(axis, gains)._kernel_gains()
+    assert (paper.n0, paper.d1, paper.d2) == (N0, D1, D2)
+
+
+def test_with_the_axis_model_a_new_axis_reaches_u_eq(axis, gains):
+    heavier = replace(axis, mass=2.0 * axis.mass, viscous_friction=axis.viscous_friction)
+    axis_gains = replace(gains, nominal_model='axis')
+    law = SlidingMode(axis, axis_gains)
+    before = law._kernel_gains()
+    law.params = heavier
+    after = law._kernel_gains()
+    assert after.n0 == pytest.approx(before.n0 / 2.0, rel=1e-12)
+    assert after.d1 == pytest.approx(before.d1 / 2.0, rel=1e-12)
+    assert after.d2 == pytest.approx(before.d2 / 2.0, rel=1e-12)
+
+
+def test_an_unknown_nominal_model_is_refused_by_name():
+    values = dict(load_parameters('smc_node'), nominal_model='linear')
+    with pytest.raises(ConfigError, match='nominal_model'):
+        SlidingModeGains.from_parameters(values, voltage_max=10.0)
