@@ -23,3 +23,10 @@ study: setup
 
 clean:
 	rm -rf build install log
+
+# Issue 14's workflow on the emulated hidden axis (test/identification/hidden_axis.yaml): record
+# the excitation over ROS, identify, the parameter and three-way tables as markdown on stdout.
+# Figures into docs/figures/identification_*.png: IDENTIFY_ARGS='--figures docs/figures'.
+.PHONY: identify-demo
+identify-demo: setup
+	@$(RUN) python tools/identification_demo.py $(IDENTIFY_ARGS)

@@ -37,7 +37,7 @@ def realtime_arguments(priority: int) -> dict:
 
 def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: dict,
               timeout: float, plant_kind: str = 'sim', priority: int = 0,
-              params_files: tuple = ()) -> dict:
+              params_files: tuple = (), device_params_files: tuple = ()) -> dict:
     """Run one trial; returns the evaluator's report (dict). Raises RunError.
 
     ``duration`` and ``timeout`` (the wall-clock limit of the run) in s; ``mode``
@@ -46,12 +46,15 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
     ``plant_kind``: 'sim' (plant_node) or, in realtime, 'emulator' (device_emulator +
     driver_node). ``priority`` > 0: SCHED_FIFO for the controller at that priority and the
     other nodes above it (:func:`realtime_arguments`; device_emulator as the plant side).
-    ``params_files``: parameter files every node reads after config/ (``--params-file``)."""
+    ``params_files``: parameter files every node reads after config/ (``--params-file``).
+    ``device_params_files``: files the simulated axis alone reads after those (device_emulator
+    or plant_node): a plant the other nodes do not know (issue 14's hidden axis)."""
     run_dir = out_dir / controller
     bag = run_dir / 'bag'
     logs = run_dir / 'logs'
     lockstep = mode == 'lockstep'
     files = [a for f in params_files for a in ('--params-file', str(f))]
+    device_files = files + [a for f in device_params_files for a in ('--params-file', str(f))]
     # Every ROS node gets the parameter files first: its -p arguments come after them.
     sim_time = [*files, '-p', f'use_sim_time:={"true" if lockstep else "false"}']
     rt = realtime_arguments(priority)
@@ -68,7 +71,7 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
         if lockstep:
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
                         *rt['reference'])
-            plant = group.start('pneumatic_plant', 'plant_node', '--ros-args', *files,
+            plant = group.start('pneumatic_plant', 'plant_node', '--ros-args', *device_files,
                                 '-p', 'clock_mode:=lockstep', '-p', f'duration:={duration}',
                                 '-p', 'lockstep_subscribers:=2', *plant_rt)
         else:
@@ -79,7 +82,8 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
                         *rt['reference'])
             if plant_kind == 'emulator':
-                emulator = group.start('pneumatic_plant', 'device_emulator', '--duration', '0')
+                emulator = group.start('pneumatic_plant', 'device_emulator', *device_files,
+                                       '--duration', '0')
                 if priority > 0:      # a plain process: its priority is set from here
                     try:
                         os.sched_setscheduler(emulator.pid, os.SCHED_FIFO, os.sched_param(
@@ -95,7 +99,7 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
                                     '-p', 'autostart:=true', '-p', 'configure_timeout:=30.0',
                                     *plant_rt)
             else:
-                plant = group.start('pneumatic_plant', 'plant_node', '--ros-args', *files,
+                plant = group.start('pneumatic_plant', 'plant_node', '--ros-args', *device_files,
                                     '-p', 'clock_mode:=realtime', '-p', 'duration:=0.0',
                                     *plant_rt)
         deadline = time.monotonic() + timeout
