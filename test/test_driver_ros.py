@@ -278,6 +278,48 @@ def test_closed_loop_through_the_hardware_path(rig):
     assert (last.voltage_mv, last.enabled) == (0, False)
 
 
+def test_valve_applied_is_what_the_device_applied(rig, ros):
+    """driver_node publishes valve/applied with every sample: effort[0] = the frame's
+    applied_voltage_mv in V (the emulator stepped its model with it over the period that
+    ended at the frame), stamped as the sample. Each published (position of the state of
+    that stamp, applied voltage) is that of a frame the emulator sent (the relay saw them;
+    positions calibrated as the driver does)."""
+    from pneumatic_plant.driver_settings import DriverSettings
+    position = DriverSettings.from_parameters(load_parameters('driver_node')).calibration.position
+    r = rig()
+    topics, proxy = r.topics, r.proxy
+    applied, states = {}, {}             # stamp -> (name, V); stamp -> m (as a recorder)
+    ros.node.create_subscription(
+        JointState, contract.APPLIED_TOPIC,
+        lambda msg: applied.__setitem__(contract.stamp_to_ns(msg.header.stamp),
+                                        (list(msg.name), msg.effort[0])),
+        contract.recorder_subscriber_qos())
+    ros.node.create_subscription(
+        JointState, contract.STATE_TOPIC,
+        lambda msg: states.__setitem__(contract.stamp_to_ns(msg.header.stamp),
+                                       msg.position[0]),
+        contract.recorder_subscriber_qos())
+    r.start(target=0.35)
+    topics.target = 0.25                 # moving: the voltages vary from frame to frame
+    r.wait(lambda: sum(s in states for s in list(applied)) > 400,
+           what='400 valve/applied messages with their states')
+    topics.target = None
+    first = min(s for s in list(applied) if s in states)
+    stamps = sorted(s for s in list(applied) if s >= first)
+    # both reliable and deep: from the first stamp both have, every sample has both
+    r.wait(lambda: all(s in states for s in stamps), what='the state of every valve/applied')
+    assert all(name == [contract.VALVE_NAME] for name, _ in applied.values())
+    published = [(states[s], round(applied[s][1] * 1000.0)) for s in stamps]
+    assert all(abs(applied[s][1] * 1000.0 - mv) < 1e-6 for s, (_, mv) in zip(stamps, published))
+    assert len({mv for _, mv in published}) > 20, 'the valve was not driven with varying voltages'
+    sent = {(position.to_physical(f.position_raw), f.applied_voltage_mv)
+            for f in proxy.since(0.0)[0]}
+    unknown = [p for p in published if p not in sent]
+    assert not unknown, f'{len(unknown)} of {len(published)} not a frame\'s, e.g. {unknown[:3]}'
+    print(f'\nvalve/applied: {len(published)} messages, each the (position, applied voltage) '
+          f'of a frame the emulator sent; {len({mv for _, mv in published})} distinct voltages')
+
+
 def test_smc_node_runs_unchanged_on_the_hardware_path_then_dies(rig, launch):
     """smc_node + reference_node with their default parameters, on a direct link (no proxy:
     what the device applies is read from the driver's /diagnostics, as the device reports it)."""

@@ -14,6 +14,10 @@ Streams (one *sample* = state + both pressures with the same ``header.stamp``):
 * ``chamber_1/pressure``, ``chamber_2/pressure`` sensor_msgs/FluidPressure: absolute Pa.
 * ``valve/command`` sensor_msgs/JointState: name ``[valve]``, effort [V] in
   [-voltage_max, voltage_max]; ``header.stamp`` = the stamp of the sample it answers.
+* ``valve/applied`` sensor_msgs/JointState (optional): name ``[valve]``, effort [V] = the
+  voltage the valve was driven with over the period that ended at this sample;
+  ``header.stamp`` = that sample's stamp. Published by a plant or driver that knows it
+  (driver_node, from the device's sensor frame); nothing waits for it.
 * ``reference`` trajectory_msgs/JointTrajectory: joint ``piston``; point i is at
   ``header.stamp + time_from_start``; positions [m], velocities [m/s], accelerations
   [m/s^2], effort [m/s^3] = jerk (JointTrajectoryPoint has no jerk field).
@@ -151,6 +155,8 @@ STREAMS = (
            trial=True),
     Stream('command', 'valve/command', 'sensor_msgs/msg/JointState', sample_publisher_qos,
            control_subscriber_qos, VALVE_NAME, 'effort', trial=True),
+    Stream('applied', 'valve/applied', 'sensor_msgs/msg/JointState', sample_publisher_qos,
+           control_subscriber_qos, VALVE_NAME, 'effort'),
     Stream('reference', 'reference', 'trajectory_msgs/msg/JointTrajectory',
            reference_publisher_qos, reference_subscriber_qos, JOINT_NAME, 'positions',
            trial=True),
@@ -169,6 +175,7 @@ TRIAL_ROLES = tuple(stream.role for stream in STREAMS if stream.trial)
 STATE_TOPIC = BY_ROLE['state'].topic
 PRESSURE_TOPICS = (BY_ROLE['pressure_1'].topic, BY_ROLE['pressure_2'].topic)
 COMMAND_TOPIC = BY_ROLE['command'].topic
+APPLIED_TOPIC = BY_ROLE['applied'].topic
 REFERENCE_TOPIC = BY_ROLE['reference'].topic
 CLOCK_TOPIC = BY_ROLE['clock'].topic
 DIAGNOSTICS_TOPIC = BY_ROLE['diagnostics'].topic

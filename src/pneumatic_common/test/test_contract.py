@@ -11,6 +11,7 @@ DOCUMENTED = (
     ('pressure_2', 'chamber_2/pressure', 'sensor_msgs/msg/FluidPressure', None,
      'fluid_pressure'),
     ('command', 'valve/command', 'sensor_msgs/msg/JointState', 'valve', 'effort'),
+    ('applied', 'valve/applied', 'sensor_msgs/msg/JointState', 'valve', 'effort'),
     ('reference', 'reference', 'trajectory_msgs/msg/JointTrajectory', 'piston', 'positions'),
     ('clock', '/clock', 'rosgraph_msgs/msg/Clock', None, 'clock'),
     ('diagnostics', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', None, 'status'),
@@ -32,6 +33,10 @@ def test_every_list_of_streams_derives_from_the_table():
         'state', ('chamber_1/pressure', 'chamber_2/pressure'), 'valve/command', 'reference',
         '/clock', '/diagnostics')
     assert contract.BY_ROLE['pressure_2'].topic == 'chamber_2/pressure'
+    # The applied voltage is optional: neither a sample part nor a trial stream.
+    applied = contract.BY_ROLE['applied']
+    assert (contract.APPLIED_TOPIC, applied.sample, applied.trial) == (
+        'valve/applied', False, False)
 
 
 def test_each_stream_names_its_message_class_and_qos():

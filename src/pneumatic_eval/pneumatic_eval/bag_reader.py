@@ -11,6 +11,9 @@ When the summary or the indexes are missing (a recording killed before it closed
 file) the result says that the bag was truncated (:attr:`Recording.truncated`,
 :attr:`Recording.problem`).
 
+``valve/applied`` (optional, driver_node's) is read on request (``with_applied``) into
+:attr:`Recording.applied`.
+
 Topics are options: names without a leading ``/`` are relative to the axis' namespace,
 found from the state topic when not given, so a bag of ``ros2 bag record`` under
 ``/axis2`` reads too. Everything unusable raises :class:`BagError` with a one-line message.
@@ -27,8 +30,8 @@ from . import mcap_reading
 from .mcap_reading import _DAMAGE, MESSAGE_PREFIX, OP_MESSAGE, BagError, bag_files
 from .trial import (CommandSamples, PressureSamples, ReferenceSegment, StateSamples, Trial)
 
-__all__ = ['BagError', 'OPTIONAL_ROLES', 'ROLES', 'Recording', 'Topics', 'bag_files',
-           'read_bag', 'resolve_topics']
+__all__ = ['BagError', 'EXTRA_ROLES', 'OPTIONAL_ROLES', 'ROLES', 'Recording', 'Topics',
+           'bag_files', 'read_bag', 'resolve_topics']
 
 @dataclass(frozen=True)
 class Topics:
@@ -39,6 +42,7 @@ class Topics:
     pressure_2: str = contract.PRESSURE_TOPICS[1]
     command: str = contract.COMMAND_TOPIC
     reference: str = contract.REFERENCE_TOPIC
+    applied: str = contract.APPLIED_TOPIC
 
 
 #: The roles a bag may lack and still be read (the figures that need them are then n/a).
@@ -47,6 +51,10 @@ OPTIONAL_ROLES = ('pressure_1', 'pressure_2')
 #: from (contract.TRIAL_ROLES).
 ROLES = tuple((role, contract.BY_ROLE[role].type_name, role not in OPTIONAL_ROLES)
               for role in contract.TRIAL_ROLES)
+#: Streams read besides the trial's on request (``read_bag(..., with_applied=True)``) when
+#: the bag has them, silently absent otherwise: ``valve/applied`` (the voltage the device
+#: applied; :attr:`Recording.applied`).
+EXTRA_ROLES = (('applied', contract.BY_ROLE['applied'].type_name, False),)
 
 
 @dataclass
@@ -64,6 +72,9 @@ class Recording:
     read_seconds: float = 0.0
     namespace: str = '/'
     warnings: list = field(default_factory=list)
+    #: ``valve/applied`` (receive time, stamp of the sample that ends the period, V); empty
+    #: when the bag has no such topic.
+    applied: CommandSamples = field(default_factory=CommandSamples)
 
     @property
     def messages_read(self):
@@ -88,10 +99,12 @@ def _join(namespace, name):
     return namespace.rstrip('/') + '/' + name
 
 
-def resolve_topics(channel_types, topics, namespace=None, source=''):
+def resolve_topics(channel_types, topics, namespace=None, source='', roles=ROLES):
     """{role: topic name} for the roles of ``topics`` present in the bag.
 
     :param channel_types: {topic: type name} of the bag.
+    :param roles: (role, type, required) rows to resolve (:data:`ROLES`, with
+        :data:`EXTRA_ROLES` for the optional streams besides the trial's).
     :param namespace: the axis' namespace; None = the one whose state topic is in the bag.
     :raises BagError: when a required topic is missing or has another type.
     """
@@ -108,7 +121,7 @@ def resolve_topics(channel_types, topics, namespace=None, source=''):
         namespace = chosen[:-len(state_name)].rstrip('/') or '/'
     namespace = '/' + (namespace or '').strip('/')
     resolved = {}
-    for role, type_name, required in ROLES:
+    for role, type_name, required in roles:
         topic = _join(namespace, getattr(topics, role))
         if topic not in channel_types:
             if required:
@@ -130,7 +143,7 @@ class _Collector:
     """Per-role lists of decoded arrays, concatenated at the end."""
 
     def __init__(self):
-        self.parts = {role: [] for role, _, _ in ROLES}
+        self.parts = {role: [] for role, _, _ in ROLES + EXTRA_ROLES}
         self.trajectory_layouts = {}
 
     def add(self, role, data, offsets, source):
@@ -147,7 +160,7 @@ class _Collector:
         log_ns = cdr_batch.gather(data, offsets + 15, '<u8').astype(np.int64)
         sizes = lengths - (MESSAGE_PREFIX - 9)
         try:
-            if role in ('state', 'command'):
+            if role in ('state', 'command', 'applied'):
                 arrays = cdr_batch.joint_state_arrays(
                     data, starts, sizes,
                     joint=contract.JOINT_NAME if role == 'state' else contract.VALVE_NAME)
@@ -189,20 +202,29 @@ class _Collector:
                     ReferenceSegment(log_ns, *msg.joint(contract.JOINT_NAME)))
         return result
 
+    def applied(self):
+        """The ``valve/applied`` messages read (empty arrays when none)."""
+        parts = self.parts['applied']
+        if not parts:
+            return CommandSamples()
+        return CommandSamples(np.concatenate([log for log, _ in parts]),
+                              np.concatenate([a.stamp_ns for _, a in parts]).astype(np.int64),
+                              np.concatenate([a.effort for _, a in parts]).astype(float))
+
     def _pressure(self, role, logs, cat):
         parts = self.parts[role]
         return PressureSamples(logs(parts), cat(parts, 'stamp_ns', np.int64),
                                cat(parts, 'fluid_pressure'))
 
 
-def _read_file(mcap, topics, namespace, collector, counts):
+def _read_file(mcap, topics, namespace, collector, counts, roles=ROLES):
     """Decode one file's wanted channels into ``collector``; returns (resolved, namespace)."""
     source = str(mcap.path)
     channel_types = mcap_reading.channel_types(mcap)
     if not channel_types:
         raise BagError(f'{source}: no channels in the bag'
                        + (f' ({mcap.problem})' if mcap.problem else ''))
-    resolved, namespace = resolve_topics(channel_types, topics, namespace, source)
+    resolved, namespace = resolve_topics(channel_types, topics, namespace, source, roles)
     wanted = {}
     for role, topic in resolved.items():
         for channel in mcap.channels.values():
@@ -217,11 +239,13 @@ def _read_file(mcap, topics, namespace, collector, counts):
     return resolved, namespace
 
 
-def read_bag(path, topics=Topics(), namespace=None):
+def read_bag(path, topics=Topics(), namespace=None, with_applied=False):
     """Read a trial from the bag at ``path`` (directory or .mcap file).
 
     :param topics: :class:`Topics`, the names to read (defaults: the contract's).
     :param namespace: the axis' namespace (e.g. '/axis2'); None = found from the state topic.
+    :param with_applied: also read ``valve/applied`` into :attr:`Recording.applied` when
+        the bag has it (optional: no warning when it does not).
     :returns: :class:`Recording`.
     :raises BagError: the bag is missing, empty, not MCAP, damaged before any complete
         chunk, or lacks the state, command or reference topic (or has another type there).
@@ -237,7 +261,8 @@ def read_bag(path, topics=Topics(), namespace=None):
             raise BagError(f'{file}: damaged MCAP data ({type(exc).__name__}: {exc})') from None
         try:
             counts = {}
-            resolved, namespace = _read_file(mcap, topics, namespace, collector, counts)
+            resolved, namespace = _read_file(mcap, topics, namespace, collector, counts,
+                                             ROLES + EXTRA_ROLES if with_applied else ROLES)
             for channel_id, n in counts.items():
                 topic = mcap.channels[channel_id].topic
                 counts_by_topic[topic] = counts_by_topic.get(topic, 0) + n
@@ -266,4 +291,4 @@ def read_bag(path, topics=Topics(), namespace=None):
                      message_counts=counts_by_topic, non_finite=non_finite,
                      truncated=truncated, problem='; '.join(problems),
                      read_seconds=time.perf_counter() - started, namespace=namespace,
-                     warnings=warnings)
+                     warnings=warnings, applied=collector.applied())

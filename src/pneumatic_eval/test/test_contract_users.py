@@ -3,7 +3,7 @@ streams from the contract's one table (pneumatic_common.contract.STREAMS), each 
 contract's role names."""
 from pneumatic_common import contract
 from pneumatic_controllers import sample_sync
-from pneumatic_eval import bag_reader, evaluator_node, trial
+from pneumatic_eval import bag_reader, evaluator_node, trial, trial_end
 from pneumatic_eval.bench import realtime as bench_realtime, stats as bench_stats
 
 
@@ -22,6 +22,20 @@ def test_the_bag_reader_and_the_trial_read_the_trial_streams_of_the_table():
     assert [role for role, _, required in bag_reader.ROLES if not required] == \
         ['pressure_1', 'pressure_2']
     assert trial.CONTRACT_ROLES == contract.TRIAL_ROLES
+    # the optional valve/applied: read on request, never required
+    assert bag_reader.EXTRA_ROLES == (('applied', contract.BY_ROLE['applied'].type_name,
+                                       False),)
+
+
+def test_nothing_waits_for_the_optional_applied_stream():
+    """valve/applied is recorded (the recorder takes every stream) but neither gates the
+    start of the state subscription nor the end of the trial, in either clock mode."""
+    for roles in (trial_end.LOCKSTEP_FIRST_ROLES, trial_end.REALTIME_FIRST_ROLES,
+                  trial_end.CATCH_UP_ROLES, trial_end.INDEX_ROLES):
+        assert 'applied' not in roles
+    for lockstep in (True, False):
+        assert 'applied' not in trial_end.state_waits_for(lockstep, lambda role: False,
+                                                          lambda role: False)
 
 
 def test_the_bench_and_the_sample_joining_use_the_sample_roles():

@@ -65,6 +65,8 @@ class Sample:
     pressure_1: float       # Pa absolute
     pressure_2: float       # Pa absolute
     force: float            # N, net pneumatic force (eq. 3)
+    applied_voltage: float = 0.0  # V the device drove the valve with over the period
+    #                               that ended at this frame (its applied_voltage_mv)
 
 
 class DriverCore(SafetyStates):
@@ -189,7 +191,8 @@ class DriverCore(SafetyStates):
                       device_time_us=frame.device_time_us, position=position,
                       velocity=velocity if measured else estimate,
                       velocity_measured=measured, pressure_1=p1, pressure_2=p2,
-                      force=pneumatic_force(s.axis, p1, p2))
+                      force=pneumatic_force(s.axis, p1, p2),
+                      applied_voltage=protocol.millivolts_to_volts(frame.applied_voltage_mv))
 
     def _accept(self, sample, now_ns):
         if self._last_valid_ns is not None and self.stream == 'running':

@@ -14,12 +14,13 @@ at start. The transitions are rclpy's standard services (``<node>/change_state``
 Wires a :class:`pneumatic_plant.driver.DriverCore` to ROS: a receiver thread takes each
 sensor frame from the UDP link (:class:`pneumatic_plant.transport.UdpTransport`), stamps it
 with the ROS clock at receipt and publishes the accepted sample (``state`` + both chamber
-pressures, one stamp); each ``valve/command`` goes to the device as a command frame that
-echoes the sensor sequence of the sample it answers. Services ``estop`` and
-``reset_estop`` (std_srvs/Trigger) latch and clear the safe state; ``/diagnostics`` carries
-the counters, the lifecycle state and the link's status. The device's own clock
-(``device_time_s``) is kept for diagnostics only; the core's timeouts run on the monotonic
-clock.
+pressures, one stamp; then ``valve/applied``, the voltage the frame says the device drove
+the valve with over the period that ended with it); each ``valve/command`` goes to the
+device as a command frame that echoes the sensor sequence of the sample it answers.
+Services ``estop`` and ``reset_estop`` (std_srvs/Trigger) latch and clear the safe state;
+``/diagnostics`` carries the counters, the lifecycle state and the link's status. The
+device's own clock (``device_time_s``) is kept for diagnostics only; the core's timeouts
+run on the monotonic clock.
 """
 import sys
 import threading
@@ -77,7 +78,7 @@ class DriverNode(LifecycleNode):
         self._receiver = None
         self._failure = ''             # why the last transition failed
 
-        self.samples = SamplePublisher(self)
+        self.samples = SamplePublisher(self, applied=True)   # + valve/applied
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         # As plant_node's: best effort, raw bytes decoded by cdr.
@@ -174,7 +175,8 @@ class DriverNode(LifecycleNode):
         local = '%s:%d' % transport.local_address
         self.get_logger().info(
             f'configured: device {device} answers, listening on {local}; publishing '
-            f'{contract.STATE_TOPIC}, {", ".join(contract.PRESSURE_TOPICS)}; the valve '
+            f'{contract.STATE_TOPIC}, {", ".join(contract.PRESSURE_TOPICS)}, '
+            f'{contract.APPLIED_TOPIC}; the valve '
             'stays at 0 V, disabled, until activate')
         return SUCCESS
 
@@ -270,7 +272,7 @@ class DriverNode(LifecycleNode):
 
     def _publish(self, sample):
         self.samples.publish(sample.stamp_ns, sample.position, sample.velocity, sample.force,
-                             sample.pressure_1, sample.pressure_2)
+                             sample.pressure_1, sample.pressure_2, sample.applied_voltage)
 
     # -- topics -> device ------------------------------------------------------------
     def _on_command(self, data):

@@ -2,7 +2,7 @@
 
     ros2 run pneumatic_eval identify BAG [BAG ...] --out rig.yaml [--report DIR]
         [--params-file base.yaml ...] [--holdout 0.25] [--horizon 0.5]
-        [--free NAME ...] [--fix NAME=VALUE ...] [--namespace /axis]
+        [--free NAME ...] [--fix NAME=VALUE ...] [--namespace /axis] [--commands-only]
 
 Reads the bags (:func:`.data.load`), holds out the last ``--holdout`` share of each,
 fits the motion and the pressure equations apart (:mod:`.equation_fit`), then every free
@@ -68,6 +68,9 @@ def parse_args(argv):
     parser.add_argument('--fix', nargs='+', action='extend', default=[], type=_assignment,
                         metavar='NAME=VALUE', help='fix a parameter at a value')
     parser.add_argument('--namespace', default=None, help="the axis' namespace in the bags")
+    parser.add_argument('--commands-only', action='store_true',
+                        help='ignore valve/applied: take the command answering each sample '
+                             'as the voltage applied over the next period')
     args = parser.parse_args(argv)
     if not 0.0 <= args.holdout < 1.0:
         parser.error(f'--holdout must be in [0, 1), got {args.holdout:g}')
@@ -143,6 +146,9 @@ def identify(data: data_module.IdentificationData, holdout: float, base: AxisPar
                      'relative_se': se / abs(value) if value else float('inf')})
     return {'sources': list(fit.source), 'period_s': fit.period,
             'samples': {'fit': len(fit), 'held_out': len(held)},
+            'voltage_source': {'applied_share': data.applied_share(),
+                               'applied_samples': int(np.sum(data.applied)),
+                               'command_samples': int(np.sum(~data.applied))},
             'segments': {'fit': len(fit.segments()), 'held_out': len(held.segments())},
             'parameters': rows, 'transport_delay_samples': int(params.transport_delay_samples),
             'fixed': fixed,
@@ -187,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         base = base_parameters(default_files() + list(args.params_file))
-        data = data_module.load(args.bags, Topics(), args.namespace)
+        data = data_module.load(args.bags, Topics(), args.namespace,
+                                use_applied=not args.commands_only)
         held = data_module.held_out_mask(data, args.holdout)
     except (ConfigError, BagError, IdentificationError) as exc:
         print(f'{PROG}: {exc}', file=sys.stderr)

@@ -6,6 +6,15 @@ the bag's first sample); ``voltage[i]`` is the command that answered it, held ov
 ``Simulator.step(voltage[i])`` from the state of this one. A sample no command answered
 (``answered`` False) holds the previous command, as the plant does.
 
+When the bag has ``valve/applied`` (driver_node: the voltage the device drove the valve
+with over the period that ended at a sample), ``voltage[i]`` is instead the applied voltage
+recorded with the next sample i+1 (``applied`` True), over any missed periods between them
+too (:func:`applied_voltages`): in realtime the device applies whichever command is newest
+at its tick, and a command that arrives a period late leaves the previous one applied, which
+the answering command does not show. The last sample, and a sample whose next one carries
+no applied value, keep the command rule. Bags without the stream (lockstep plant_node bags, where the command rule is exact)
+use the command rule throughout.
+
 Segments are the runs of consecutive periods: a missed period (k_i > k_{i-1} + 1), a sample
 without a finite value or a new bag starts a new one. A free run never crosses a segment
 boundary; the valve's own dynamics run on across them (:mod:`.simulation`).
@@ -40,6 +49,8 @@ class IdentificationData:
     answered: np.ndarray          # bool: a command of the sample's stamp was recorded
     segment: np.ndarray           # int: runs of consecutive periods, increasing
     bag: np.ndarray               # int: index into ``source``
+    applied: np.ndarray           # bool: ``voltage`` is the device's applied voltage
+    #                               (recorded with the next sample), not the command
     source: tuple = ()            # names of the bags (or 'arrays')
 
     def __len__(self) -> int:
@@ -75,6 +86,11 @@ class IdentificationData:
         """Seconds of data: samples times the period."""
         return len(self) * self.period
 
+    def applied_share(self) -> float:
+        """Share of the samples whose voltage is the applied one (0 without any; NaN when
+        there are no samples)."""
+        return float(np.mean(self.applied)) if len(self) else float('nan')
+
 
 def _segments_of(index: np.ndarray, valid: np.ndarray, bag: np.ndarray) -> np.ndarray:
     """Segment numbers: a new one after a missed period, an invalid sample or a new bag."""
@@ -84,11 +100,17 @@ def _segments_of(index: np.ndarray, valid: np.ndarray, bag: np.ndarray) -> np.nd
 
 
 def from_arrays(period: float, position, velocity, pressure_1, pressure_2, voltage,
-                answered=None, index=None, source: str = 'arrays') -> IdentificationData:
+                answered=None, index=None, source: str = 'arrays',
+                applied=None) -> IdentificationData:
     """IdentificationData of offline arrays, one bag: sample i at period index ``index[i]``
     (default i), ``voltage[i]`` answering it. Samples with a non-finite value are dropped
     (each starts a new segment); an unanswered one (``answered`` False) holds the previous
-    command (0 V before the first)."""
+    command (0 V before the first).
+
+    :param applied: optional, per sample the voltage (V) the valve was driven with over the
+        period that ended at it (``valve/applied``), NaN where not recorded: where sample
+        i+1 has a finite value, it replaces ``voltage[i]``
+        (:func:`applied_voltages`)."""
     arrays = [np.asarray(a, dtype=float) for a in (position, velocity, pressure_1,
                                                    pressure_2, voltage)]
     n = arrays[0].size
@@ -106,11 +128,41 @@ def from_arrays(period: float, position, velocity, pressure_1, pressure_2, volta
     valid = np.all(np.isfinite(np.vstack(arrays[:4])), axis=0) if n else np.ones(0, bool)
     bag = np.zeros(n, dtype=np.int64)
     segment = _segments_of(index, valid, bag)
+    use = np.zeros(n, dtype=bool)
+    if applied is not None:
+        applied = np.asarray(applied, dtype=float)
+        if applied.shape != (n,):
+            raise IdentificationError('the applied voltages must be a 1-d array of the '
+                                      'samples\' length')
+        voltage, use = applied_voltages(voltage, applied, bag)
     data = IdentificationData(period=float(period), time=index * float(period),
                               position=arrays[0], velocity=arrays[1], pressure_1=arrays[2],
                               pressure_2=arrays[3], voltage=voltage, answered=answered,
-                              segment=segment, bag=bag, source=(source,))
+                              segment=segment, bag=bag, applied=use, source=(source,))
     return data.take(valid) if not np.all(valid) else data
+
+
+def applied_voltages(command: np.ndarray, applied: np.ndarray,
+                     bag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(voltage per sample, whether it is the applied one): ``voltage[i] = applied[i + 1]``
+    where sample i+1 is of sample i's bag and its applied value is finite, else
+    ``command[i]``.
+
+    ``voltage[i]`` is held from t_i to the next sample, over any missed periods between
+    them too (:func:`.simulation.valve_inputs`): a device that stalls steps its model over
+    the periods it missed with the voltage its next frame reports, and one whose frame was
+    lost held the command answering sample i, which its next frame reports as well.
+
+    :param command: V per sample, the command rule's voltage (answering, or held).
+    :param applied: V per sample, recorded with it for the period that ended there (NaN:
+        none).
+    :param bag: the bag of each sample."""
+    use = np.zeros(command.size, dtype=bool)
+    voltage = command.astype(float).copy()
+    if command.size > 1:
+        use[:-1] = (bag[1:] == bag[:-1]) & np.isfinite(applied[1:])
+        voltage[:-1] = np.where(use[:-1], applied[1:], voltage[:-1])
+    return voltage, use
 
 
 def _held(voltage: np.ndarray, answered: np.ndarray) -> np.ndarray:
@@ -146,8 +198,8 @@ def period_indices(stamps_ns: np.ndarray) -> tuple[float, np.ndarray]:
     return period_ns * 1e-9, offset + np.arange(nominal.size)
 
 
-def _one_bag(path, topics: Topics, namespace) -> dict:
-    recording = read_bag(path, topics, namespace)
+def _one_bag(path, topics: Topics, namespace, use_applied: bool = True) -> dict:
+    recording = read_bag(path, topics, namespace, with_applied=use_applied)
     missing = [role for role in ('pressure_1', 'pressure_2') if role not in recording.topics]
     if missing:
         raise IdentificationError(f'{path}: the bag has no {" and no ".join(missing)} '
@@ -160,16 +212,21 @@ def _one_bag(path, topics: Topics, namespace) -> dict:
     p1, _ = match_by_stamp(stamps, trial.pressure_1.stamp_ns, trial.pressure_1.pressure)
     p2, _ = match_by_stamp(stamps, trial.pressure_2.stamp_ns, trial.pressure_2.pressure)
     voltage, answered = match_by_stamp(stamps, trial.command.stamp_ns, trial.command.voltage)
+    applied = None
+    if use_applied and recording.applied.stamp_ns.size:
+        applied, _ = match_by_stamp(stamps, recording.applied.stamp_ns,
+                                    recording.applied.voltage)
     period, index = period_indices(stamps)
     return dict(period=period, index=index, position=y, velocity=dy, pressure_1=p1,
-                pressure_2=p2, voltage=voltage, answered=answered)
+                pressure_2=p2, voltage=voltage, answered=answered, applied=applied)
 
 
 def load(paths, topics: Topics = Topics(), namespace=None,
-         period_tolerance: float = 1e-3) -> IdentificationData:
+         period_tolerance: float = 1e-3, use_applied: bool = True) -> IdentificationData:
     """IdentificationData of the bags at ``paths`` (pneumatic_eval.bag_reader.read_bag;
     every trial role): state samples by stamp, the pressures and the command of each
-    matched by stamp, each bag its own segments.
+    matched by stamp, and ``valve/applied`` when the bag has it and ``use_applied`` (the
+    module docstring's rule), each bag its own segments.
 
     :raises IdentificationError: a bag lacks a pressure topic, has fewer than two samples,
         or the bags' periods differ by more than ``period_tolerance`` (relative).
@@ -177,7 +234,7 @@ def load(paths, topics: Topics = Topics(), namespace=None,
     """
     parts = []
     for path in paths:
-        bag = _one_bag(path, topics, namespace)
+        bag = _one_bag(path, topics, namespace, use_applied)
         if parts and abs(bag['period'] / parts[0].period - 1.0) > period_tolerance:
             raise IdentificationError(f'{path}: sample period {bag["period"]:g} s, the first '
                                       f'bag has {parts[0].period:g} s')

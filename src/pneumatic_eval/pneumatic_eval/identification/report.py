@@ -44,13 +44,23 @@ def estimates_table(result: dict) -> str:
     return '\n'.join(lines)
 
 
+def voltage_source_text(result: dict) -> str:
+    """Where the valve voltage of the samples came from (:mod:`.data`'s rule)."""
+    source = result.get('voltage_source')
+    if not source or not source['applied_samples']:
+        return 'valve voltage: the command answering each sample (no valve/applied used)'
+    return (f'valve voltage: the applied one (valve/applied) for '
+            f'{source["applied_share"]:.1%} of the samples, the answering command for the '
+            f'other {source["command_samples"]}')
+
+
 def text(result: dict) -> str:
     """The whole report as text."""
     s1, s2 = result['stage_1'], result['stage_2']
     lines = [f'identify: {", ".join(Path(s).name for s in result["sources"])}',
              f'samples: {result["samples"]["fit"]} fitted ({result["segments"]["fit"]} '
              f'segments), {result["samples"]["held_out"]} held out; period '
-             f'{result["period_s"] * 1e3:g} ms', '',
+             f'{result["period_s"] * 1e3:g} ms', voltage_source_text(result), '',
              estimates_table(result), '',
              'standard errors: cluster-robust over the free-run windows (stage 2); stage 1 '
              'OLS / least-squares ones are optimistic',
