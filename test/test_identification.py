@@ -151,13 +151,13 @@ def test_segments_and_held_commands():
     holds the previous command."""
     n = 10
     ones = np.ones(n)
-    position = np.linspace(0.1, 0.2, n)
+    index = np.array([0, 1, 2, 4, 5, 6, 7, 8, 9, 10])
+    position = 0.1 + 1e-3 * index                  # 1 m/s, as the velocity says
     pressure = 3e5 * ones
     pressure[6] = np.nan
     voltage = np.arange(n, dtype=float)
     answered = np.ones(n, dtype=bool)
     answered[[0, 4]] = False
-    index = np.array([0, 1, 2, 4, 5, 6, 7, 8, 9, 10])
     data = data_module.from_arrays(1e-3, position, ones, pressure, pressure, voltage,
                                    answered=answered, index=index)
     assert len(data) == n - 1
@@ -167,9 +167,30 @@ def test_segments_and_held_commands():
     assert np.allclose(data.time[:4], [0.0, 1e-3, 2e-3, 4e-3])
 
 
+def test_a_gap_the_stamps_hide_starts_a_segment_at_the_jump():
+    """A receiver that stalls with the device stamps the frames from before the device's
+    stall together with the first after it: the indices put the missed periods before the
+    bunch, and the samples read as consecutive jump. The jump the velocities do not explain
+    starts a new segment there (and one the velocities do explain, a fast stroke, does not);
+    without it a free-run window would start 55 periods off."""
+    n = 400
+    true_index = np.concatenate((np.arange(200), np.arange(255, 255 + n - 200)))
+    velocity = np.full(n, 0.65)                          # m/s
+    position = 0.1 + velocity * true_index * 1e-3
+    read_index = np.concatenate((np.arange(197), 252 + np.arange(n - 197)))   # bunched
+    pressure = np.full(n, 3e5)
+    data = data_module.from_arrays(1e-3, position, velocity, pressure, pressure,
+                                   np.zeros(n), index=read_index)
+    assert data.segments() == [(0, 197), (197, 200), (200, n)]
+    fast = data_module.from_arrays(1e-3, position[:200], velocity[:200], pressure[:200],
+                                   pressure[:200], np.zeros(200))
+    assert fast.segments() == [(0, 200)]
+
+
 def test_split_holds_out_the_end_of_each_bag():
     data = data_module.concatenate([
-        data_module.from_arrays(1e-3, *(np.ones(100),) * 4, np.zeros(100), source=name)
+        data_module.from_arrays(1e-3, np.ones(100), np.zeros(100), np.ones(100),
+                                np.ones(100), np.zeros(100), source=name)
         for name in ('a', 'b')])
     fit, held = data_module.split(data, 0.25)
     assert len(fit) == 150 and len(held) == 50

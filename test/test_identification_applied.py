@@ -7,59 +7,29 @@ period late leaves the previous voltage applied one period more, and the bag's c
 command where there is none (identification.data's rule). Bags are written offline as the
 evaluator records them (pneumatic_eval.mcap_recorder, synthetic's message templates).
 """
-import dataclasses
 
 import numpy as np
 import pytest
 
-from pneumatic_common import contract
-from pneumatic_eval import bag_reader, synthetic
+from pneumatic_eval import bag_reader
 from pneumatic_eval.identification import data as data_module, report, simulation_fit
-from pneumatic_eval.mcap_recorder import BagRecorder, QosProfile
 from pneumatic_plant.simulator import Simulator
 
 from test_identification import excitation_data, hidden
+from test_identification_bag import write_bag as bag_writer
 
-MS = 1_000_000
 START_NS = 5 * 10 ** 9
 
 
 def write_bag(directory, position, velocity, pressure_1, pressure_2, command, applied,
               skip=()):
-    """A bag as the evaluator records driver_node's topics: sample k stamped START_NS + k ms
-    with its pressures, the command answering it (``command[k]``) and, where
-    ``applied[k]`` is finite, ``valve/applied`` = applied[k] (the voltage over the period
-    that ended at sample k); no messages at all for the samples in ``skip``."""
-    templates = synthetic._templates()
-    qos = [QosProfile.from_rclpy(contract.sample_publisher_qos())]
-    recorder = BagRecorder(directory)
-    topics = [contract.STATE_TOPIC, *contract.PRESSURE_TOPICS, contract.COMMAND_TOPIC,
-              contract.APPLIED_TOPIC]
-    channel = {t: recorder.add_topic('/' + t, contract.TOPIC_TYPES[t], qos) for t in topics}
-    reference = recorder.add_topic('/reference', contract.TOPIC_TYPES['reference'],
-                                   [QosProfile.from_rclpy(contract.reference_publisher_qos())])
-    flat = np.full(synthetic.REFERENCE_POINTS, 0.3)
-    zeros = np.zeros(synthetic.REFERENCE_POINTS)
-    recorder.write(reference, templates['reference'].fill(START_NS, y=flat, dy=zeros,
-                                                          ddy=zeros, dddy=zeros),
-                   START_NS, START_NS)
-    state, pressure, joint = (templates[k] for k in ('state', 'pressure', 'command'))
-    skip = set(skip)
-    for k in range(len(position)):
-        if k in skip:
-            continue
-        stamp, write = START_NS + k * MS, recorder.write
-        write(channel[contract.STATE_TOPIC],
-              state.fill(stamp, y=position[k], dy=velocity[k], effort=0.0), stamp + 1, stamp)
-        for topic, values in zip(contract.PRESSURE_TOPICS, (pressure_1, pressure_2)):
-            write(channel[topic], pressure.fill(stamp, p=values[k]), stamp + 2, stamp)
-        if np.isfinite(applied[k]):
-            write(channel[contract.APPLIED_TOPIC], joint.fill(stamp, v=applied[k]),
-                  stamp + 3, stamp)
-        write(channel[contract.COMMAND_TOPIC], joint.fill(stamp, v=command[k]),
-              stamp + 300_000, stamp)
-    recorder.close()
-    return directory
+    """A bag as the evaluator records driver_node's topics (test_identification_bag's
+    writer): sample k stamped START_NS + k ms with its pressures, the command answering it
+    (``command[k]``) and, where ``applied[k]`` is finite, ``valve/applied`` = applied[k];
+    no messages at all for the samples in ``skip``."""
+    samples = data_module.from_arrays(1e-3, position, velocity, pressure_1, pressure_2,
+                                      command)
+    return bag_writer(directory, samples, START_NS, skip=skip, applied=applied)
 
 
 def late_device(params, command, late, seed=3):

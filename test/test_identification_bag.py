@@ -21,16 +21,21 @@ from test_identification import HIDDEN, excitation_data, hidden
 MS = 1_000_000
 
 
-def write_bag(directory, data, start_ns=5 * 10 ** 9, skip=(), unanswered=(), pressures=True):
+def write_bag(directory, data, start_ns=5 * 10 ** 9, skip=(), unanswered=(), pressures=True,
+              applied=None):
     """A bag of ``data`` (IdentificationData, one segment) as the evaluator records it:
     sample k stamped start_ns + k ms, its pressures of that stamp, its command stamped with
-    it; no messages at all for the samples in ``skip``, no command for ``unanswered``."""
+    it; no messages at all for the samples in ``skip``, no command for ``unanswered``;
+    with ``applied`` (V per sample), ``valve/applied`` = applied[k] where it is finite (the
+    voltage over the period that ended at sample k, as driver_node publishes it)."""
     templates = synthetic._templates()
     qos = [QosProfile.from_rclpy(contract.sample_publisher_qos())]
     recorder = BagRecorder(directory)
     topics = [contract.STATE_TOPIC, contract.COMMAND_TOPIC]
     if pressures:
         topics += list(contract.PRESSURE_TOPICS)
+    if applied is not None:
+        topics.append(contract.APPLIED_TOPIC)
     channel = {t: recorder.add_topic('/' + t, contract.TOPIC_TYPES[t], qos) for t in topics}
     reference = recorder.add_topic('/reference', contract.TOPIC_TYPES['reference'],
                                    [QosProfile.from_rclpy(contract.reference_publisher_qos())])
@@ -54,6 +59,9 @@ def write_bag(directory, data, start_ns=5 * 10 ** 9, skip=(), unanswered=(), pre
                                      (data.pressure_1, data.pressure_2)):
                 write(channel[topic], pressure.fill(stamp, p=values[k]), stamp + 100_000,
                       stamp)
+        if applied is not None and np.isfinite(applied[k]):
+            write(channel[contract.APPLIED_TOPIC], command.fill(stamp, v=applied[k]),
+                  stamp + 100_000, stamp)
         if k not in unanswered:
             write(channel[contract.COMMAND_TOPIC], command.fill(stamp, v=data.voltage[k]),
                   stamp + 300_000, stamp)

@@ -36,7 +36,8 @@ def mass_flows(params, evaluation, step=None):
     return t, m1, m2
 
 
-def _save(fig, path):
+def save_figure(fig, path):
+    """Lay out ``fig``, write it to ``path`` at :data:`DPI` and close it; returns ``path``."""
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -64,7 +65,7 @@ def trial_figures(evaluation, params, directory, title, valve=None):
     bottom.plot(t, (evaluation.y_d - evaluation.y)[every] * 1e3, color='tab:red')
     bottom.set_ylabel('error $e_y = y_d - y$ [mm] (paper, eq. 8)')
     bottom.set_xlabel('t [s]')
-    paths.append(_save(fig, directory / 'trajectory.png'))
+    paths.append(save_figure(fig, directory / 'trajectory.png'))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, evaluation.pressure_1[every] * 1e-5, label='$p_1$')
@@ -73,7 +74,7 @@ def trial_figures(evaluation, params, directory, title, valve=None):
     ax.set_xlabel('t [s]')
     ax.set_title(f'{title}: chamber pressures')
     ax.legend(loc='upper right')
-    paths.append(_save(fig, directory / 'pressures.png'))
+    paths.append(save_figure(fig, directory / 'pressures.png'))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, evaluation.conductance[every], lw=0.8)
@@ -82,14 +83,14 @@ def trial_figures(evaluation, params, directory, title, valve=None):
     volts = ax.secondary_yaxis('right', functions=(valve.voltage, valve.conductance))
     volts.set_ylabel('valve voltage [V]')
     ax.set_title(f'{title}: control signal')
-    paths.append(_save(fig, directory / 'control.png'))
+    paths.append(save_figure(fig, directory / 'control.png'))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, evaluation.running_index[every])
     ax.set_ylabel('I(e, u) over [0, t]')
     ax.set_xlabel('t [s]')
     ax.set_title(f'{title}: index I(e, u) = {evaluation.metrics.I_eu:.4e}')
-    paths.append(_save(fig, directory / 'index.png'))
+    paths.append(save_figure(fig, directory / 'index.png'))
 
     tm, m1, m2 = mass_flows(params, evaluation, every)
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -99,7 +100,7 @@ def trial_figures(evaluation, params, directory, title, valve=None):
     ax.set_xlabel('t [s]')
     ax.set_title(f'{title}: mass flows (model, eqs. 6-7)')
     ax.legend(loc='upper right')
-    paths.append(_save(fig, directory / 'mass_flows.png'))
+    paths.append(save_figure(fig, directory / 'mass_flows.png'))
     return paths
 
 
@@ -118,5 +119,5 @@ def overlay_figures(evaluations, directory):
         ax.set_ylabel(label)
         ax.set_xlabel('t [s]')
         ax.legend(loc='upper right')
-        paths.append(_save(fig, directory / name))
+        paths.append(save_figure(fig, directory / name))
     return paths

@@ -16,7 +16,8 @@ no applied value, keep the command rule. Bags without the stream (lockstep plant
 use the command rule throughout.
 
 Segments are the runs of consecutive periods: a missed period (k_i > k_{i-1} + 1), a sample
-without a finite value or a new bag starts a new one. A free run never crosses a segment
+without a finite value, a position step its velocities do not explain (a gap the stamps
+hide, :func:`unexplained_steps`) or a new bag starts a new one. A free run never crosses a segment
 boundary; the valve's own dynamics run on across them (:mod:`.simulation`).
 """
 from __future__ import annotations
@@ -92,10 +93,38 @@ class IdentificationData:
         return float(np.mean(self.applied)) if len(self) else float('nan')
 
 
-def _segments_of(index: np.ndarray, valid: np.ndarray, bag: np.ndarray) -> np.ndarray:
-    """Segment numbers: a new one after a missed period, an invalid sample or a new bag."""
+#: m: a position step between two samples that differs from what their measured velocities
+#: explain by more than this starts a new segment (:func:`unexplained_steps`).
+POSITION_STEP_LIMIT = 0.5e-3
+
+
+def unexplained_steps(period: float, index: np.ndarray, position: np.ndarray,
+                      velocity: np.ndarray) -> np.ndarray:
+    """Per sample, whether the step into it from the previous sample is not one its periods
+    explain: |y_i - y_{i-1} - (dy_i + dy_{i-1}) / 2 (k_i - k_{i-1}) period| above
+    :data:`POSITION_STEP_LIMIT`.
+
+    Stamps are the receiver's clock: a receiver that stalls gets the frames from before a
+    device's own stall together with the first one after it, all stamped alike, so the
+    period indices put the missed periods before the bunch instead of inside it, and the
+    jump shows only in the samples (measured on a bag of the emulator beside busy load: 36 mm
+    between two samples read as consecutive periods)."""
+    out = np.zeros(index.size, dtype=bool)
+    if index.size > 1:
+        expected = 0.5 * (velocity[1:] + velocity[:-1]) * np.diff(index) * period
+        with np.errstate(invalid='ignore'):
+            out[1:] = np.abs(np.diff(position) - expected) > POSITION_STEP_LIMIT
+    return out
+
+
+def _segments_of(index: np.ndarray, valid: np.ndarray, bag: np.ndarray,
+                 unexplained: np.ndarray | None = None) -> np.ndarray:
+    """Segment numbers: a new one after a missed period, an invalid sample or a new bag,
+    and at a step the velocities do not explain (``unexplained``)."""
     new = np.ones(index.size, dtype=bool)
     new[1:] = (np.diff(index) != 1) | (np.diff(bag) != 0) | ~valid[:-1]
+    if unexplained is not None:
+        new |= unexplained
     return np.cumsum(new) - 1
 
 
@@ -127,7 +156,8 @@ def from_arrays(period: float, position, velocity, pressure_1, pressure_2, volta
     voltage = _held(arrays[4], answered)
     valid = np.all(np.isfinite(np.vstack(arrays[:4])), axis=0) if n else np.ones(0, bool)
     bag = np.zeros(n, dtype=np.int64)
-    segment = _segments_of(index, valid, bag)
+    segment = _segments_of(index, valid, bag,
+                           unexplained_steps(float(period), index, arrays[0], arrays[1]))
     use = np.zeros(n, dtype=bool)
     if applied is not None:
         applied = np.asarray(applied, dtype=float)

@@ -116,8 +116,7 @@ def write(result: dict, directory) -> list[Path]:
 
 def figures(checks: dict, directory: Path) -> list[Path]:
     """free_run.png and residuals.png of the held-out free runs (module docstring)."""
-    import matplotlib
-    matplotlib.use('Agg')
+    from ..plots import save_figure        # first: it sets matplotlib's Agg backend
     import matplotlib.pyplot as plt
     identified, base = checks['identified'], checks.get('base')
     t = identified['time']
@@ -147,7 +146,7 @@ def figures(checks: dict, directory: Path) -> list[Path]:
     axes[0].set_title('held-out data: measured vs free-run simulation (windows restart '
                       'from the measured state)')
     axes[-1].set_xlabel('t [s] in the bag')
-    paths.append(_save(fig, directory / 'free_run.png'))
+    paths.append(save_figure(fig, directory / 'free_run.png'))
 
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
     for k, ax in enumerate(axes):
@@ -156,10 +155,6 @@ def figures(checks: dict, directory: Path) -> list[Path]:
         ax.set_ylabel('sim - meas ' + labels[k])
     axes[0].set_title('held-out free-run residuals of the identified model')
     axes[-1].set_xlabel('t [s] in the bag')
-    paths.append(_save(fig, directory / 'residuals.png'))
+    paths.append(save_figure(fig, directory / 'residuals.png'))
     return paths
 
-
-def _save(fig, path: Path) -> Path:
-    from ..plots import _save as save
-    return save(fig, path)
