@@ -11,7 +11,7 @@ import pytest
 
 from pneumatic_common.params import default_files, load_parameters
 from pneumatic_eval.identification import cli, data as data_module, parameters as P
-from pneumatic_eval.identification import report, rig_file, simulation_fit
+from pneumatic_eval.identification import report, rig_file, simulation, simulation_fit
 from pneumatic_eval.identification.data import IdentificationError
 from pneumatic_eval.identification.excitation_run import run_excitation
 from pneumatic_plant.model import AxisParameters
@@ -187,6 +187,27 @@ def test_a_gap_the_stamps_hide_starts_a_segment_at_the_jump():
     assert fast.segments() == [(0, 200)]
 
 
+def test_a_bag_recorded_mid_run_is_simulated_from_where_the_valve_has_settled():
+    """A recorder started while the loop runs gives a bag whose first sample finds the
+    spool mid-way (here a 20 ms spool lag, the dither switching): the valve's state is run
+    from rest at the bag's start, so no window or pressure-rate sample is taken in the
+    first simulation.VALVE_WARMUP s. With the true parameters the free runs then stay at
+    the sensor-noise level (without the rule: 2.6 mm and 0.053 bar RMS over this record,
+    measured)."""
+    plant = dataclasses.replace(hidden(noise=False), spool_time_constant=0.02)
+    run = run_excitation(plant, 3.0, seed=0)
+    cut = slice(1537, None)                      # mid-stroke, the valve open, spool moving
+    data = data_module.from_arrays(run['period'], *(run[k][cut] for k in (
+        'position', 'velocity', 'pressure_1', 'pressure_2', 'voltage')))
+    settled = simulation.valve_settled(data)
+    assert not settled[:round(simulation.VALVE_WARMUP / data.period)].any()
+    assert settled[round(simulation.VALVE_WARMUP / data.period):].all()
+    starts, _ = simulation.tile_windows(data, simulation_fit.HORIZON)
+    assert starts[0] * data.period >= simulation.VALVE_WARMUP
+    errors = simulation_fit.free_run_error(data, plant)['rms']
+    assert errors['position_m'] < 0.1e-3 and errors['pressure_1_Pa'] < 1e3, errors
+
+
 def test_split_holds_out_the_end_of_each_bag():
     data = data_module.concatenate([
         data_module.from_arrays(1e-3, np.ones(100), np.zeros(100), np.ones(100),
@@ -212,7 +233,9 @@ def test_the_params_file_loads_as_an_axis(identified, tmp_path):
     over = AxisParameters.from_parameters(load_parameters('fl_node', default_files() + [path]))
     assert alone == over == identified['params']
     text = path.read_text()
-    assert 'viscous_friction: 300' in text and 'identified from bag_a: +/-' in text
+    written = ('viscous_friction: '
+               f"{rig_file.yaml_float(identified['params'].viscous_friction)}  # identified")
+    assert written + ' from bag_a: +/-' in text
     for line in text.splitlines():
         if ':' in line and not line.lstrip().startswith('#'):
             value = line.split(':', 1)[1].split('#')[0].strip()

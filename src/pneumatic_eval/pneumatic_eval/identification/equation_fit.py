@@ -188,9 +188,11 @@ def fit_pressures(data: IdentificationData, base: AxisParameters, free,
               np.array([row.upper for row in rows]) / scales)
     x0 = np.clip(x0, bounds[0], bounds[1])
     states = S.measured_states(data)
+    settled = S.valve_settled(data)
     targets = (S.smoothed(data, data.pressure_1, deriv=1),
                S.smoothed(data, data.pressure_2, deriv=1),
-               ~near_ports(data, base, states, 1), ~near_ports(data, base, states, 2))
+               ~near_ports(data, base, states, 1) & settled,
+               ~near_ports(data, base, states, 2) & settled)
     if targets[2].sum() + targets[3].sum() <= 10 * len(keys):
         raise IdentificationError('the pressures stay at the port pressures: too few '
                                   'samples for the pressure fit')
