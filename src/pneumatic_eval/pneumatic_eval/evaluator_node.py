@@ -1,9 +1,8 @@
 """evaluator_node: records every contract topic into an MCAP bag and reports I(e, u).
 
-Subscribes to ``state``, both chamber pressures, ``valve/command``, ``reference``,
-``/clock`` and ``/diagnostics`` with the recorder's QoS (reliable, depth
-contract.SAMPLE_HISTORY_DEPTH). Every ``take_period`` s (wall clock) it takes the messages
-waiting in those subscriptions (:class:`pneumatic_eval.polled_subscription.PolledSubscription`:
+Subscribes to every stream of contract.STREAMS (``valve/applied`` too) with the recorder's
+QoS (reliable, depth contract.SAMPLE_HISTORY_DEPTH). Every ``take_period`` s (wall clock) it
+takes the messages waiting (:class:`pneumatic_eval.polled_subscription.PolledSubscription`:
 serialized bytes, no executor callback per message), merges them in the order they were
 received, and writes each message's bytes unchanged into a bag directory
 (:class:`pneumatic_eval.mcap_recorder.BagRecorder`): log time = when the middleware received
@@ -93,8 +92,7 @@ class EvaluatorNode(Node):
         self._channels = {}
         self._end = TrialEnd()
         self._last_stamp = {role: None for role in STREAMS}
-        self._pending = {role: [] for role in ('state', 'pressure_1', 'pressure_2', 'command',
-                                               'reference')}
+        self._pending = {role: [] for role in contract.TRIAL_ROLES}
         self._layouts = {}
         self._finished = False
         self._closed = False

@@ -107,8 +107,7 @@ def unexplained_steps(period: float, index: np.ndarray, position: np.ndarray,
     Stamps are the receiver's clock: a receiver that stalls gets the frames from before a
     device's own stall together with the first one after it, all stamped alike, so the
     period indices put the missed periods before the bunch instead of inside it, and the
-    jump shows only in the samples (measured on a bag of the emulator beside busy load: 36 mm
-    between two samples read as consecutive periods)."""
+    jump shows only in the samples (docs/identification.md)."""
     out = np.zeros(index.size, dtype=bool)
     if index.size > 1:
         expected = 0.5 * (velocity[1:] + velocity[:-1]) * np.diff(index) * period
@@ -212,10 +211,8 @@ def period_indices(stamps_ns: np.ndarray) -> tuple[float, np.ndarray]:
     The period is the mean of the stamp steps within half a median step of the median
     step (the jitter of consecutive steps cancels in their sum; missed periods are left
     out). The median step itself is biased by jittered stamps (a realtime loop's receive
-    times): measured on two realtime bags of the emulated 1 kHz axis, the median steps
-    were 0.9954 ms and 0.9970 ms, which made the rule read 300 and 213 missed periods; the
-    mean of the near-median steps was 0.99985 ms and 0.99997 ms (27 and 29 missed; the
-    emulator itself counted 54 late wake-ups in the first)."""
+    times), enough to read a missed period every few hundred samples
+    (docs/identification.md)."""
     steps = np.diff(stamps_ns).astype(float)
     if steps.size == 0:
         raise IdentificationError('fewer than two samples')

@@ -40,15 +40,12 @@ SMOOTHING_WINDOW = 0.021
 SMOOTHING_ORDER = 3
 #: s: width of the filter of the measured states (a free run's start, the point where a
 #: rate is evaluated): short, for the model's rates are steep functions of the state and
-#: a wide filter biases it where a command step bends the pressures (measured on the
-#: hidden test plant: the dead volumes came back 3.6 % low from a 21 ms filter, 0.3 % from
-#: this one).
+#: a wide filter biases it where a command step bends the pressures (docs/identification.md).
 STATE_WINDOW = 0.005
 #: s after a bag's first sample before a free-run window or a pressure-rate sample is
 #: used: a bag recorded mid-run starts with the valve's state (spool, delay line) unknown,
-#: and :func:`valve_inputs` starts it at rest (measured on a bag of the emulated hidden axis:
-#: the first window carried 94 % of the true parameters' free-run cost). 20 of the hidden
-#: axis' 5 ms spool lags.
+#: and :func:`valve_inputs` starts it at rest; it must exceed a few spool lags
+#: (docs/identification.md).
 VALVE_WARMUP = 0.1
 
 
