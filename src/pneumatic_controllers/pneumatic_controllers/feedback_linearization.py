@@ -37,8 +37,9 @@ supply, the exhausting one near atmosphere) it is floored at
 
     u = (v - alpha) / beta     (m^3/(s Pa))                                     (9)
 
-is converted to volts with model.conductance_to_voltage and clamped to
-[u_clamp_min, u_clamp_max].
+is converted to volts with model.conductance_to_voltage, past the dead zone of the model
+the law carries (valve_dynamics.dead_zone_inverse: V + sign(V) valve.dead_zone; nothing
+with the default dead zone of 0) and clamped to [u_clamp_min, u_clamp_max].
 """
 import math
 from dataclasses import dataclass
@@ -48,7 +49,7 @@ import numpy as np
 
 from pneumatic_common.parameter_schema import Param, Schema
 from pneumatic_common.params import ConfigError, require
-from pneumatic_plant import model
+from pneumatic_plant import model, valve_dynamics
 from pneumatic_plant.model import AxisParameters
 
 from .controller import (OUTPUT_LIMITS, Controller, FastKernel, check_finite,
@@ -209,7 +210,8 @@ def fl_kernel(params, gains, memory, sample, reference, dt):
     if floored:
         b = g.beta_min
     u_conductance = (v - a) / b
-    u_unsat = model.conductance_to_voltage(params, u_conductance)
+    u_unsat = valve_dynamics.dead_zone_inverse(
+        params.dead_zone, model.conductance_to_voltage(params, u_conductance))
     u = clamp(u_unsat, g.u_clamp_min, g.u_clamp_max)
     saturated = 1.0 if u != u_unsat else 0.0
     return u, memory, (y_d - y, ddy, a, b, v, u_conductance, u_unsat,

@@ -1,5 +1,6 @@
 """Exact linearization, eqs. (9)-(16): the paper's gains, hand-computed alpha/beta/u."""
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -7,7 +8,8 @@ from pneumatic_common.params import ConfigError, load_parameters
 from pneumatic_controllers.feedback_linearization import (FeedbackLinearization,
                                                           FeedbackLinearizationGains,
                                                           gains_from_poles)
-from pneumatic_plant.model import AxisParameters
+from pneumatic_plant import valve_dynamics
+from pneumatic_plant.model import AxisParameters, conductance_to_voltage
 
 # The paper's constants (section II) and ours from config/axis.yaml, written out by hand.
 A, M, B, GAMMA = 4.9087e-4, 5.8, 240.0, 1.4
@@ -82,6 +84,26 @@ def test_exhausting_chamber_1_by_hand(axis, gains):
     assert terms['beta'] == pytest.approx(beta, rel=1e-12)
     assert voltage == pytest.approx((v - ALPHA) / beta * V_MAX / C_MAX, rel=1e-12)
     assert voltage < 0.0
+
+
+@pytest.mark.parametrize('reference', [(0.31, 0.4, 1.0, 2.0), (0.29, 0.5, DDY, 0.0)])
+def test_a_carried_dead_zone_is_inverted_so_the_valve_gives_u(axis, gains, reference):
+    # The valve maps V to V - sign(V) dz past its dead zone (pneumatic_plant.valve_dynamics):
+    # FL carrying dz = 0.3 V commands 0.3 V more in the direction of u, and the conductance
+    # the valve then gives is eq. (9)'s u.
+    carried = replace(axis, dead_zone=0.3, negative_conductance_ratio=1.125)
+    voltage, terms = FeedbackLinearization(carried, gains).update((Y, DY, P1, P2), reference,
+                                                                  1e-3)
+    u = terms['u_conductance']
+    plain = conductance_to_voltage(carried, u)
+    assert voltage == pytest.approx(plain + math.copysign(0.3, u), rel=1e-12)
+    kv = valve_dynamics.valve_constants(carried, 1e-3)
+    assert valve_dynamics.valve_step(kv, 0.0, voltage)[0] == pytest.approx(u, rel=1e-12)
+
+
+def test_the_dead_zone_inverse_keeps_zero_at_zero():
+    assert valve_dynamics.dead_zone_inverse(0.3, 0.0) == 0.0
+    assert valve_dynamics.dead_zone_inverse(0.0, -1.25) == -1.25
 
 
 def test_beta_is_floored_where_both_chambers_reach_their_limits(axis, gains):

@@ -35,7 +35,8 @@ MODEL_FUNCTIONS = (model.flow_function, model.orifice_flow, model.leakage_flow,
                    model.conductance_to_voltage)
 #: The plant's kernels.
 KERNELS = (simulator.rhs, simulator.chamber_rate, simulator.advance, simulator.derivatives,
-           valve_dynamics.dead_zone, valve_dynamics.spool_step, valve_dynamics.valve_step,
+           valve_dynamics.dead_zone, valve_dynamics.dead_zone_inverse,
+           valve_dynamics.spool_step, valve_dynamics.valve_step,
            valve_dynamics.delay_buffer, valve_dynamics.delay_step,
            sensor_model.quantise, sensor_model.measure)
 

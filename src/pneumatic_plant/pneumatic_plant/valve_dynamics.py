@@ -57,6 +57,18 @@ def dead_zone(kv: ValveConstants, voltage: float) -> float:
     return 0.0
 
 
+def dead_zone_inverse(dead_zone: float, voltage: float) -> float:
+    """The command (V) whose output past a dead zone of ``dead_zone`` V is ``voltage``:
+    V + sign(V) dz, and 0 for 0 (what a law that carries the dead zone commands)."""
+    if dead_zone <= 0.0:
+        return voltage
+    if voltage > 0.0:
+        return voltage + dead_zone
+    if voltage < 0.0:
+        return voltage - dead_zone
+    return 0.0
+
+
 def spool_step(kv: ValveConstants, spool: float, voltage: float) -> float:
     """The spool's effective voltage (V) for period k from the last one and the voltage
     v_k of this period: s_{k-1} + (1 - exp(-T/tau)) (v_k - s_{k-1}); v_k with no lag."""
