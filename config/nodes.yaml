@@ -16,6 +16,7 @@ plant_node:
     realtime_loop: deadline      # deadline: sleep to absolute deadlines + short final spin | timer: rclpy timer
     deadline_spin_margin: 1.0e-4 # s before each deadline when the loop stops serving callbacks
     deadline_busy_wait: 2.0e-5   # s of that margin polled; before it the loop sleeps (time.sleep)
+    publish_applied: false       # also publish valve/applied: the voltage held over the period before each sample
     noise_seed: 0                # seed of the sensor noise (sensor.* in config/axis.yaml; off by default)
 
 driver_node:

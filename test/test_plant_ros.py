@@ -124,9 +124,31 @@ def test_lockstep_states_equal_the_offline_core_sample_for_sample(ros, launch):
         assert force == sim.net_force()
         sim.step(scripted_voltage(k))
     assert max(collector.states[s][0] for s in stamps) > params.initial_position + 0.01
+    assert ros.node.count_publishers(contract.BY_ROLE['applied'].topic) == 0   # opt-in
+
+
+def test_lockstep_valve_applied_is_the_voltage_held_before_each_sample(ros, launch):
+    """publish_applied: sample k+1 goes with the command that answered sample k, the voltage
+    the model was stepped with over the period between them; sample 0 with 0 V."""
+    samples = 300
+    applied = {}
+    ros.node.create_subscription(
+        JointState, contract.BY_ROLE['applied'].topic,
+        lambda msg: applied.__setitem__(contract.stamp_to_ns(msg.header.stamp), msg.effort[0]),
+        contract.recorder_subscriber_qos())
+    SampleCollector(ros, answer=lambda k, stamp: scripted_voltage(stamp // MS))
+    plant = launch('pneumatic_plant', 'plant_node', '--ros-args',
+                   '-p', 'clock_mode:=lockstep', '-p', 'lockstep_subscribers:=1',
+                   '-p', 'publish_applied:=true')
+    assert ros.spin_until(lambda: all(k * MS in applied for k in range(samples + 1)),
+                          timeout=60), plant.output()
+    assert applied[0] == 0.0
+    assert [applied[(k + 1) * MS] for k in range(samples)] == [scripted_voltage(k)
+                                                               for k in range(samples)]
 
 
 def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
+    ros.client(Trigger, contract.RESET_SERVICE)              # before the node (ros_harness)
     # With a 5 s command timeout every command of this process counts, however loaded the
     # machine (a command taken later than command_timeout after its sample is dropped: the
     # next test; 0.5 s was exceeded at a load average of 30).
@@ -166,10 +188,7 @@ def test_realtime_counters_and_rate_on_diagnostics(ros, launch):
     # The valve was driven: the piston moved; a reset puts it back exactly at rest.
     params = AxisParameters.from_parameters(load_parameters('plant_node'))
     assert max(s[0] for s in collector.states.values()) > params.initial_position + 1e-3
-    client = ros.node.create_client(Trigger, contract.RESET_SERVICE)
-    assert client.wait_for_service(timeout_sec=10)
-    future = client.call_async(Trigger.Request())
-    assert ros.spin_until(future.done, timeout=10) and future.result().success
+    assert ros.call(Trigger, contract.RESET_SERVICE, Trigger.Request(), 10).success
     at_rest = (params.initial_position, params.initial_velocity)
     # The newest sample (the recording subscription may be seconds behind).
     assert ros.spin_until(lambda: collector.latest_state == at_rest, timeout=10)

@@ -4,7 +4,9 @@ Publishes one sample per period (``state`` + both chamber pressures, one stamp) 
 integrated model (:class:`pneumatic_plant.simulator.Simulator`) as the axis's sensors read
 it (:class:`pneumatic_plant.sensor_model.Sensors`: noise seeded by ``noise_seed``, drawn
 once per sample), and applies the latest valve command through a
-:class:`pneumatic_plant.command_guard.CommandGuard`.
+:class:`pneumatic_plant.command_guard.CommandGuard`. With ``publish_applied``, each sample
+also goes with ``valve/applied``: the voltage the model was stepped with over the period
+that ended at it (0 V before the first), as driver_node reports a device's.
 
 Clock modes (parameter ``clock_mode``):
 
@@ -71,7 +73,8 @@ class PlantNode(Node):
         self.sensors = Sensors(settings.axis, settings.noise_seed)
         self.guard = CommandGuard(settings.axis.voltage_max, settings.command_timeout)
 
-        self.samples = SamplePublisher(self)
+        self.samples = SamplePublisher(self, applied=settings.publish_applied)
+        self._held_voltage = 0.0        # V over the period before the last sample (at rest: 0)
         self.diag_pub = self.create_publisher(
             diagnostics.DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         self.clock_pub = (self.create_publisher(Clock, contract.CLOCK_TOPIC,
@@ -144,7 +147,7 @@ class PlantNode(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(cdr_encode.encode_clock(stamp_ns))
         self.samples.publish(stamp_ns, y, velocity, pneumatic_force(self.settings.axis, p1, p2),
-                             p1, p2)
+                             p1, p2, self._held_voltage)
         self.sample_index, self.sample_stamp_ns = index, stamp_ns
         self.samples_published += 1
         if not self.lockstep:
@@ -222,6 +225,7 @@ class PlantNode(Node):
         voltage = self._voltage_at(now_mono * 1e-9)
         for _ in range(index - self.sample_index):
             self.sim.step(voltage)
+        self._held_voltage = voltage
         self._publish_sample(index, self._t0_ns + index * self.period_ns)
         if self._finished():
             self._stop(0, f'duration {self.settings.duration:g} s reached')
@@ -265,6 +269,7 @@ class PlantNode(Node):
     def _lockstep_advance(self):
         voltage = self._voltage_at(self.sample_stamp_ns * 1e-9)
         self.sim.step(voltage)
+        self._held_voltage = voltage
         index = self.sample_index + 1
         self._publish_sample(index, index * self.period_ns)
         self._waiting_since_ns = self._wall_clock().now().nanoseconds
@@ -307,6 +312,7 @@ class PlantNode(Node):
         self.sim.reset()
         self.sensors.forget()
         self.guard.reset()
+        self._held_voltage = 0.0
         response.success = True
         response.message = 'axis reset to its initial state'
         self.get_logger().info(response.message)

@@ -43,6 +43,9 @@ SCHEMA = Schema(
     Param('deadline_busy_wait', 'double', 'part of deadline_spin_margin that is polled '
           '(before it the loop sleeps); at most deadline_spin_margin', 's', gt_eq=0.0,
           read_only=True),
+    Param('publish_applied', 'bool', 'also publish valve/applied with each sample: the '
+          'voltage the valve held over the period that ended at it (docs/interfaces.md)',
+          read_only=True),
     Param('noise_seed', 'int', 'seed of the sensor noise (sensor.position_noise, '
           'sensor.pressure_noise of the axis); the same seed gives the same noise',
           bounds=SEED_RANGE, read_only=True),
@@ -67,6 +70,7 @@ class PlantSettings:
     realtime_loop: str
     deadline_spin_margin: float
     deadline_busy_wait: float
+    publish_applied: bool
     noise_seed: int
     realtime_priority: int
     lock_memory: bool
