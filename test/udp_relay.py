@@ -14,19 +14,14 @@ import threading
 import time
 
 from pneumatic_plant import device_protocol as protocol
+from pneumatic_plant.transport import free_udp_ports
 
 LOOPBACK = '127.0.0.1'
 
 
 def free_ports(count):
     """``count`` UDP ports on loopback that were free a moment ago."""
-    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    for s in sockets:
-        s.bind((LOOPBACK, 0))
-    ports = [s.getsockname()[1] for s in sockets]
-    for s in sockets:
-        s.close()
-    return ports
+    return free_udp_ports(count, LOOPBACK)
 
 
 class UdpRelay:

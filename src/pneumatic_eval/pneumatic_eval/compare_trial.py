@@ -17,6 +17,7 @@ from pathlib import Path
 from pneumatic_common import realtime
 from pneumatic_common.realtime import LOOP_PRIORITIES
 from pneumatic_controllers import laws
+from pneumatic_plant.transport import free_udp_ports
 
 from .processes import ProcessGroup, wait_any
 
@@ -82,8 +83,12 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
             group.start('pneumatic_controllers', 'reference_node', '--ros-args', *sim_time,
                         *rt['reference'])
             if plant_kind == 'emulator':
+                # Both ends of the link are this run's: ports of their own, so that runs
+                # side by side do not meet (the files' ports are a rig's).
+                driver_port, device_port = free_udp_ports(2)
                 emulator = group.start('pneumatic_plant', 'device_emulator', *device_files,
-                                       '--duration', '0')
+                                       '--duration', '0', '--local_port', str(device_port),
+                                       '--host_port', str(driver_port))
                 if priority > 0:      # a plain process: its priority is set from here
                     try:
                         os.sched_setscheduler(emulator.pid, os.SCHED_FIFO, os.sched_param(
@@ -97,7 +102,8 @@ def run_trial(controller: str, out_dir: Path, duration: float, mode: str, env: d
                 # loaded machine must not fail the trial (the rig's default is 5 s).
                 plant = group.start('pneumatic_plant', 'driver_node', '--ros-args', *files,
                                     '-p', 'autostart:=true', '-p', 'configure_timeout:=30.0',
-                                    *plant_rt)
+                                    '-p', f'local_port:={driver_port}',
+                                    '-p', f'device_port:={device_port}', *plant_rt)
             else:
                 plant = group.start('pneumatic_plant', 'plant_node', '--ros-args', *device_files,
                                     '-p', 'clock_mode:=realtime', '-p', 'duration:=0.0',

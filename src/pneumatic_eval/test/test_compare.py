@@ -9,10 +9,12 @@ evaluator makes them (NaN as null).
 import json
 import os
 import signal
+import socket
 
 import numpy as np
 import pytest
 
+from pneumatic_common.params import load_parameters
 from pneumatic_eval import compare, compare_summary, compare_trial, metrics, run_directory
 from pneumatic_eval.json_finite import finite
 from pneumatic_plant.model import Valve
@@ -269,7 +271,7 @@ def test_an_interrupted_trial_puts_the_earlier_runs_back(monkeypatch, tmp_path, 
     assert after == before
 
 
-def test_the_emulator_path_gives_the_driver_time_to_configure(monkeypatch, tmp_path):
+def test_the_emulator_path_gives_the_driver_time_and_ports_of_its_own(monkeypatch, tmp_path):
     started = []
 
     class Process:
@@ -301,10 +303,23 @@ def test_the_emulator_path_gives_the_driver_time_to_configure(monkeypatch, tmp_p
         return processes[0]                             # the evaluator
     monkeypatch.setattr(compare_trial, 'ProcessGroup', Group)
     monkeypatch.setattr(compare_trial, 'wait_any', finished)
-    compare_trial.run_trial('fl', tmp_path, 5.0, 'realtime', {}, 60.0, plant_kind='emulator')
-    driver = dict(started)['driver_node']
+    # The files' ports busy (as when another emulator runs): the run takes ports of its own.
+    files_port = load_parameters('device_emulator')['local_port']
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        busy.bind(('127.0.0.1', files_port))
+    except OSError:
+        pass                                        # in use already, which is the case
+    with busy:
+        compare_trial.run_trial('fl', tmp_path, 5.0, 'realtime', {}, 60.0,
+                                plant_kind='emulator')
+    driver, emulator = dict(started)['driver_node'], dict(started)['device_emulator']
     assert driver[driver.index('autostart:=true') - 1] == '-p'
     assert driver[driver.index('configure_timeout:=30.0') - 1] == '-p'
+    device_port = int(emulator[emulator.index('--local_port') + 1])
+    assert device_port != files_port
+    assert f'device_port:={device_port}' in driver
+    assert f"local_port:={emulator[emulator.index('--host_port') + 1]}" in driver
     # The law runs in the generic node under its own node name.
     assert dict(started)['controller_node'] == [
         '--ros-args', '-p', 'law:=fl', '-r', '__node:=fl_node']

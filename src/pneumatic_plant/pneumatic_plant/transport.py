@@ -13,6 +13,19 @@ import time
 from pneumatic_common.params import ConfigError
 
 
+def free_udp_ports(count: int, address: str = '127.0.0.1') -> list[int]:
+    """``count`` distinct UDP ports on ``address`` that were free a moment ago (bound to
+    port 0 at once, then released): for two local peers whose ports no one else sets."""
+    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for s in sockets:
+            s.bind((address, 0))
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
 class DatagramTransport:
     """One frame per datagram, to and from one peer."""
 
