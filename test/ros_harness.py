@@ -71,10 +71,35 @@ class RosContext:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients = {}
 
     def spin_until(self, predicate, timeout):
         """Spin until ``predicate()`` is true; returns False if ``timeout`` s pass first."""
         return spin_until(self.executor, predicate, timeout)
+
+    def client(self, service_type, name):
+        """The one client of service ``name`` in this test, created on first use.
+
+        rmw_fastrtps sends a response only to a client whose response reader the server
+        has matched, and waits at most 100 ms for that match; after it the response is
+        lost (the server prints "failed to send response (timeout)"). A client made after
+        its server, on a busy machine, can be matched later than that, and so can every
+        new client. So a test makes its clients before it starts their server, and calls
+        a service through its one client every time.
+        """
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(service_type, name)
+        return client
+
+    def call(self, service_type, name, request, timeout):
+        """The response of service ``name`` to ``request``, through :meth:`client`; fails
+        the test if the service does not appear, or answer, within ``timeout`` s each."""
+        client = self.client(service_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f'no service {name}'
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f'{name}: no answer in {timeout:g} s'
+        return future.result()
 
     def close(self):
         self.executor.shutdown(timeout_sec=0.0)

@@ -254,17 +254,13 @@ class ScriptedPlant:
 
 def set_parameter(ros, name, value):
     """SetParameters on pid_node; returns the rcl_interfaces SetParametersResult."""
-    client = ros.node.create_client(SetParameters, '/pid_node/set_parameters')
-    assert client.wait_for_service(timeout_sec=10)
-    future = client.call_async(SetParameters.Request(
-        parameters=[Parameter(name, value=value).to_parameter_msg()]))
-    assert ros.spin_until(future.done, timeout=10)
-    ros.node.destroy_client(client)
-    return future.result().results[0]
+    return ros.call(SetParameters, '/pid_node/set_parameters', SetParameters.Request(
+        parameters=[Parameter(name, value=value).to_parameter_msg()]), 10).results[0]
 
 
 def test_controller_node_answers_each_sample_once_whatever_the_order(ros, launch):
     plant = ScriptedPlant(ros)
+    ros.client(SetParameters, '/pid_node/set_parameters')     # before the node (ros_harness)
     controller = launch('pneumatic_controllers', 'pid_node', '--ros-args',
                         '-p', 'controller.stale_timeout:=1.0',
                         '-p', 'controller.diagnostics_decimation:=1')

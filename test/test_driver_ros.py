@@ -46,6 +46,7 @@ COMMAND_TIMEOUT = 0.1     # s, driver
 WATCHDOG_TIMEOUT = 2.0    # s, emulator
 START_TIMEOUT = 60.0      # s for processes to start on a busy machine
 RATE_HZ = 250.0           # emulator (= sample) rate, Hz
+DRIVER_SERVICES = (contract.ESTOP_SERVICE, contract.RESET_ESTOP_SERVICE)
 
 
 class Topics:
@@ -131,11 +132,7 @@ class Topics:
         return [s for s, r in self.received_at.items() if r > t]
 
     def call(self, service):
-        client = self.ros.node.create_client(Trigger, service)
-        assert client.wait_for_service(timeout_sec=10)
-        future = client.call_async(Trigger.Request())
-        assert self.ros.spin_until(future.done, timeout=10)
-        return future.result()
+        return self.ros.call(Trigger, service, Trigger.Request(), 10)
 
 
 class Rig:
@@ -144,6 +141,9 @@ class Rig:
 
     def __init__(self, ros, launch, driver_args=(), emulator_args=(), rate_hz=RATE_HZ,
                  pressures=False, proxy=True, autostart=True):
+        self.topics = Topics(ros, pressures)
+        for service in DRIVER_SERVICES:             # before the driver (ros_harness)
+            ros.client(Trigger, service)
         driver_port, emulator_port = free_ports(2)
         self.proxy = UdpRelay(driver_port, emulator_port) if proxy else None
         to_driver, to_emulator = self.proxy.ports if proxy else (emulator_port, driver_port)
@@ -161,7 +161,6 @@ class Rig:
                              '-p', 'diagnostics_period:=0.1',
                              '-p', f'autostart:={str(autostart).lower()}',
                              '-p', f'configure_timeout:={START_TIMEOUT}', *driver_args)
-        self.topics = Topics(ros, pressures)
         self.ros = ros
         self.launch = launch
 
@@ -425,7 +424,7 @@ def test_device_silent_mid_trial_goes_safe_latches_and_resets(rig):
     assert all(not c.enabled and c.voltage_mv == 0 for c in proxy.since(t_back)[1])
     r.wait(lambda: topics.counter('commands_blocked') > 0, what='blocked commands')
     t_reset = time.monotonic()
-    response = topics.call('reset_estop')
+    response = topics.call(contract.RESET_ESTOP_SERVICE)
     assert response.success, response.message
     r.wait(lambda: device_driven(proxy, t_reset), what='the valve driven after the reset')
     assert any(c.enabled and c.voltage_mv for c in proxy.since(t_reset)[1])
@@ -525,7 +524,7 @@ def test_estop_during_motion_holds_the_valve_until_reset(rig):
     topics.voltage = 0.03
     r.wait(lambda: topics.latest()[1] > 0.02, what='motion')
     t_stop = time.monotonic()
-    response = topics.call('estop')
+    response = topics.call(contract.ESTOP_SERVICE)
     assert response.success and 'reset_estop' in response.message
     r.wait(lambda: (lambda s: len(s) > 50)(proxy.since(t_stop)[0]), what='frames after e-stop')
     first_off = next(t for t, c in proxy.commands if t > t_stop and not c.enabled)
@@ -540,7 +539,7 @@ def test_estop_during_motion_holds_the_valve_until_reset(rig):
     stopped_at = topics.latest()[0]
     assert stopped_at < 0.45 - 0.01                      # it did not reach the target
     t_reset = time.monotonic()
-    response = topics.call('reset_estop')
+    response = topics.call(contract.RESET_ESTOP_SERVICE)
     assert response.success, response.message
     r.wait(lambda: device_driven(proxy, t_reset), what='the valve driven after the reset')
     r.reach(0.45)
@@ -672,6 +671,7 @@ def test_configure_without_a_board_fails_cleanly_and_bad_transitions_are_refused
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
     driver_port, silent_port = free_ports(2)           # nothing listens on silent_port
+    ros.client(ChangeState, '/driver_node/change_state')    # before the node (ros_harness)
     driver = launch('pneumatic_plant', 'driver_node', '--ros-args',
                     '-p', f'local_port:={driver_port}', '-p', f'device_port:={silent_port}',
                     '-p', 'configure_timeout:=1.0')
@@ -691,12 +691,8 @@ def test_configure_without_a_board_fails_cleanly_and_bad_transitions_are_refused
     code, out = command('lifecycle', 'driver_node', 'activate')
     assert code == 1 and "cannot activate from 'unconfigured'" in out, out
     # A raw request with a transition id this state does not have is refused, not fatal.
-    client = ros.node.create_client(ChangeState, '/driver_node/change_state')
-    assert client.wait_for_service(timeout_sec=START_TIMEOUT)
-    future = client.call_async(ChangeState.Request(
-        transition=Transition(id=Transition.TRANSITION_ACTIVATE)))
-    assert ros.spin_until(future.done, START_TIMEOUT)
-    assert future.result().success is False
+    assert ros.call(ChangeState, '/driver_node/change_state', ChangeState.Request(
+        transition=Transition(id=Transition.TRANSITION_ACTIVATE)), START_TIMEOUT).success is False
     code, out = command('lifecycle', 'driver_node')
     assert (code, out) == (0, 'lifecycle: /driver_node: unconfigured')
     assert driver.stop() == 0

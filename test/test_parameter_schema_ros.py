@@ -16,32 +16,35 @@ from pneumatic_common.realtime import NODE_SCHEMA
 START_TIMEOUT = 60.0      # s for a node to come up on a busy machine
 
 
-def call(ros, service_type, name, request):
-    client = ros.node.create_client(service_type, name)
-    assert client.wait_for_service(timeout_sec=START_TIMEOUT), f'no {name}'
-    future = client.call_async(request)
-    assert ros.spin_until(future.done, timeout=10)
-    ros.node.destroy_client(client)
-    return future.result()
+def describe_clients(ros, node):
+    """The node's describe_parameters and set_parameters clients (ros_harness: made before
+    the node starts)."""
+    ros.client(DescribeParameters, f'/{node}/describe_parameters')
+    ros.client(SetParameters, f'/{node}/set_parameters')
+
+
+def describe(ros, node, names):
+    """The descriptors of ``names`` on ``node``."""
+    return ros.call(DescribeParameters, f'/{node}/describe_parameters',
+                    DescribeParameters.Request(names=names), START_TIMEOUT).descriptors
 
 
 def set_parameter(ros, name, value):
     """(successful, reason) of SetParameters ``name`` = ``value`` on plant_node."""
-    result = call(ros, SetParameters, '/plant_node/set_parameters', SetParameters.Request(
-        parameters=[Parameter(name, value=value).to_parameter_msg()])).results[0]
+    result = ros.call(SetParameters, '/plant_node/set_parameters', SetParameters.Request(
+        parameters=[Parameter(name, value=value).to_parameter_msg()]), START_TIMEOUT).results[0]
     return result.successful, result.reason
 
 
 @pytest.mark.ros
 def test_plant_node_declares_its_parameters_with_the_schema_and_validates_changes(ros, launch):
+    describe_clients(ros, 'plant_node')
     # Lockstep: the plant waits for a controller and publishes nothing meanwhile.
     launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
            '-p', 'lockstep_subscribers:=1')
-    response = call(ros, DescribeParameters, '/plant_node/describe_parameters',
-                    DescribeParameters.Request(names=['rate_hz', 'lockstep_subscribers',
-                                                      'clock_mode', 'model.mass',
-                                                      'valve.conductance_max']))
-    rate, subscribers, mode, mass, conductance = response.descriptors
+    rate, subscribers, mode, mass, conductance = describe(
+        ros, 'plant_node', ['rate_hz', 'lockstep_subscribers', 'clock_mode', 'model.mass',
+                            'valve.conductance_max'])
     assert rate.description == 'sample rate [Hz]' and rate.read_only
     assert rate.additional_constraints == 'double, in (0, 10000] Hz'
     assert [(r.from_value, r.to_value) for r in rate.floating_point_range] == [(0.0, 10000.0)]
@@ -77,11 +80,10 @@ def test_plant_node_declares_its_parameters_with_the_schema_and_validates_change
 def test_a_controller_declares_its_laws_parameters_with_the_laws_schema(ros, launch):
     """The law's schema (its factory's ``SCHEMA``) reaches ``ros2 param describe``,
     beside controller.* and the axis; a runtime change is still the law's to validate."""
+    describe_clients(ros, 'smc_node')
     launch('pneumatic_controllers', 'smc_node')
-    response = call(ros, DescribeParameters, '/smc_node/describe_parameters',
-                    DescribeParameters.Request(names=['lambda', 'k_s', 'model.stroke',
-                                                      'controller.velocity_source']))
-    lam, k_s, stroke, source = response.descriptors
+    lam, k_s, stroke, source = describe(ros, 'smc_node', ['lambda', 'k_s', 'model.stroke',
+                                                          'controller.velocity_source'])
     assert lam.description == 'lambda, slope of the sliding surface S (eq. 17) [1/s]'
     assert lam.additional_constraints == 'double, finite and > 0 1/s'
     assert [(r.from_value, r.to_value) for r in lam.floating_point_range] == [(0.0, math.inf)]
