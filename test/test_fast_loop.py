@@ -78,6 +78,21 @@ def test_the_compiled_loop_gives_the_python_loops_positions_with_the_effects_on(
     assert np.max(np.abs(fast.y - plain.y)) > 1e-5
 
 
+def test_fl_carrying_the_dead_zone_inverts_it_alike_in_both_loops(plant, profile, compiled):
+    """FL inverts the dead zone of the model it carries (feedback_linearization): the
+    compiled kernel does as the Python one, and the inverse acts."""
+    effects = replace(plant, **EFFECTS)
+    values = dict(load_parameters(laws.section('fl')), **{'valve.dead_zone': EFFECTS['dead_zone']})
+    fast = fast_loop.run_fast(laws.build('fl', values), profile, effects, DURATION)
+    slow = closed_loop.run(laws.build('fl', values), profile, effects, DURATION)
+    assert_same_run(fast, slow)
+    blind = fast_loop.run_fast(build('fl'), profile, effects, DURATION)
+
+    def steady_error(run):
+        return np.max(np.abs(run.y_d - run.y)[run.t > 1.0])
+    assert steady_error(fast) < 0.6 * steady_error(blind)
+
+
 @pytest.mark.parametrize('options', [
     dict(antiwindup_strategy='back_calculation'),
     dict(antiwindup_strategy='conditional_integration', derivative_on_measurement=True),

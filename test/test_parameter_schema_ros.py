@@ -16,11 +16,9 @@ from pneumatic_common.realtime import NODE_SCHEMA
 START_TIMEOUT = 60.0      # s for a node to come up on a busy machine
 
 
-def describe_clients(ros, node):
-    """The node's describe_parameters and set_parameters clients (ros_harness: made before
-    the node starts)."""
+def describe_client(ros, node):
+    """The node's describe_parameters client (ros_harness: made before the node starts)."""
     ros.client(DescribeParameters, f'/{node}/describe_parameters')
-    ros.client(SetParameters, f'/{node}/set_parameters')
 
 
 def describe(ros, node, names):
@@ -38,7 +36,8 @@ def set_parameter(ros, name, value):
 
 @pytest.mark.ros
 def test_plant_node_declares_its_parameters_with_the_schema_and_validates_changes(ros, launch):
-    describe_clients(ros, 'plant_node')
+    describe_client(ros, 'plant_node')
+    ros.client(SetParameters, '/plant_node/set_parameters')
     # Lockstep: the plant waits for a controller and publishes nothing meanwhile.
     launch('pneumatic_plant', 'plant_node', '--ros-args', '-p', 'clock_mode:=lockstep',
            '-p', 'lockstep_subscribers:=1')
@@ -80,7 +79,7 @@ def test_plant_node_declares_its_parameters_with_the_schema_and_validates_change
 def test_a_controller_declares_its_laws_parameters_with_the_laws_schema(ros, launch):
     """The law's schema (its factory's ``SCHEMA``) reaches ``ros2 param describe``,
     beside controller.* and the axis; a runtime change is still the law's to validate."""
-    describe_clients(ros, 'smc_node')
+    describe_client(ros, 'smc_node')
     launch('pneumatic_controllers', 'smc_node')
     lam, k_s, stroke, source = describe(ros, 'smc_node', ['lambda', 'k_s', 'model.stroke',
                                                           'controller.velocity_source'])

@@ -132,6 +132,9 @@ def test_lockstep_valve_applied_is_the_voltage_held_before_each_sample(ros, laun
     the model was stepped with over the period between them; sample 0 with 0 V."""
     samples = 300
     applied = {}
+    # Made before the sample subscriptions the plant's start waits for: the plant has matched
+    # it when it starts (one participant's endpoints are discovered in order), so valve/applied
+    # of sample 0, published once, reaches it.
     ros.node.create_subscription(
         JointState, contract.BY_ROLE['applied'].topic,
         lambda msg: applied.__setitem__(contract.stamp_to_ns(msg.header.stamp), msg.effort[0]),

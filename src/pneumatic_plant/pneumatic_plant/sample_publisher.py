@@ -36,9 +36,10 @@ class SamplePublisher:
             self._applied = cdr_encode.JointStateTemplate([stream.joint], (0, 0, 1))
 
     @property
-    def publishers(self) -> tuple[Publisher, Publisher, Publisher]:
-        """The state publisher, then the two pressure publishers."""
-        return (self.state_pub, *self.pressure_pubs)
+    def publishers(self) -> tuple[Publisher, ...]:
+        """The state publisher, the two pressure publishers, then the applied one if any."""
+        applied = () if self.applied_pub is None else (self.applied_pub,)
+        return (self.state_pub, *self.pressure_pubs, *applied)
 
     def publish(self, stamp_ns: int, position: float, velocity: float, force: float,
                 pressure_1: float, pressure_2: float,

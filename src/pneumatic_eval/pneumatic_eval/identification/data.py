@@ -6,8 +6,8 @@ the bag's first sample); ``voltage[i]`` is the command that answered it, held ov
 ``Simulator.step(voltage[i])`` from the state of this one. A sample no command answered
 (``answered`` False) holds the previous command, as the plant does.
 
-When the bag has ``valve/applied`` (driver_node: the voltage the device drove the valve
-with over the period that ended at a sample), ``voltage[i]`` is instead the applied voltage
+When the bag has ``valve/applied`` (driver_node, or plant_node with ``publish_applied``:
+the voltage the valve was driven with over the period that ended at a sample), ``voltage[i]`` is instead the applied voltage
 recorded with the next sample i+1 (``applied`` True), over any missed periods between them
 too (:func:`applied_voltages`): in realtime the device applies whichever command is newest
 at its tick, and a command that arrives a period late leaves the previous one applied, which
