@@ -31,13 +31,14 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from udp_relay import LOOPBACK, UdpRelay, free_ports
+from udp_relay import LOOPBACK, UdpRelay
 
 from pneumatic_common import contract
 from pneumatic_common.params import load_parameters
 from pneumatic_plant import device_protocol as protocol
 from pneumatic_plant.device_protocol import SensorStatus
 from pneumatic_plant.model import AxisParameters, pneumatic_force
+from pneumatic_plant.transport import free_udp_ports
 
 pytestmark = pytest.mark.ros
 
@@ -144,7 +145,7 @@ class Rig:
         self.topics = Topics(ros, pressures)
         for service in DRIVER_SERVICES:             # before the driver (ros_harness)
             ros.client(Trigger, service)
-        driver_port, emulator_port = free_ports(2)
+        driver_port, emulator_port = free_udp_ports(2, LOOPBACK)
         self.proxy = UdpRelay(driver_port, emulator_port) if proxy else None
         to_driver, to_emulator = self.proxy.ports if proxy else (emulator_port, driver_port)
         self.emulator = launch('pneumatic_plant', 'device_emulator',
@@ -670,7 +671,7 @@ def test_configure_without_a_board_fails_cleanly_and_bad_transitions_are_refused
         ros, launch):
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
-    driver_port, silent_port = free_ports(2)           # nothing listens on silent_port
+    driver_port, silent_port = free_udp_ports(2, LOOPBACK)   # nothing listens on silent_port
     ros.client(ChangeState, '/driver_node/change_state')    # before the node (ros_harness)
     driver = launch('pneumatic_plant', 'driver_node', '--ros-args',
                     '-p', f'local_port:={driver_port}', '-p', f'device_port:={silent_port}',

@@ -19,11 +19,6 @@ from pneumatic_plant.transport import free_udp_ports
 LOOPBACK = '127.0.0.1'
 
 
-def free_ports(count):
-    """``count`` UDP ports on loopback that were free a moment ago."""
-    return free_udp_ports(count, LOOPBACK)
-
-
 class UdpRelay:
     """The wire between driver_node (port ``driver_port``) and device_emulator (port
     ``emulator_port``); either is chosen free when None.
@@ -35,7 +30,7 @@ class UdpRelay:
     """
 
     def __init__(self, driver_port=None, emulator_port=None):
-        chosen = iter(free_ports(2))
+        chosen = iter(free_udp_ports(2, LOOPBACK))
         self.driver_port = driver_port or next(chosen)
         self.emulator_port = emulator_port or next(chosen)
         self.driver = (LOOPBACK, self.driver_port)

@@ -11,8 +11,8 @@ When the summary or the indexes are missing (a recording killed before it closed
 file) the result says that the bag was truncated (:attr:`Recording.truncated`,
 :attr:`Recording.problem`).
 
-``valve/applied`` (optional: driver_node's, plant_node's with ``publish_applied``) is read on request (``with_applied``) into
-:attr:`Recording.applied`.
+``valve/applied`` (optional: driver_node's, plant_node's with ``publish_applied``) is read
+on request (``with_applied``) into :attr:`Recording.applied`.
 
 Topics are options: names without a leading ``/`` are relative to the axis' namespace,
 found from the state topic when not given, so a bag of ``ros2 bag record`` under

@@ -6,14 +6,15 @@ the bag's first sample); ``voltage[i]`` is the command that answered it, held ov
 ``Simulator.step(voltage[i])`` from the state of this one. A sample no command answered
 (``answered`` False) holds the previous command, as the plant does.
 
-When the bag has ``valve/applied`` (driver_node, or plant_node with ``publish_applied``:
-the voltage the valve was driven with over the period that ended at a sample), ``voltage[i]`` is instead the applied voltage
-recorded with the next sample i+1 (``applied`` True), over any missed periods between them
-too (:func:`applied_voltages`): in realtime the device applies whichever command is newest
-at its tick, and a command that arrives a period late leaves the previous one applied, which
-the answering command does not show. The last sample, and a sample whose next one carries
-no applied value, keep the command rule. Bags without the stream (lockstep plant_node bags, where the command rule is exact)
-use the command rule throughout.
+When the bag has ``valve/applied`` (driver_node, or plant_node with ``publish_applied``: the
+voltage the valve was driven with over the period that ended at a sample), ``voltage[i]`` is
+instead the applied voltage recorded with the next sample i+1 (``applied`` True), over any
+missed periods between them too (:func:`applied_voltages`): in realtime the device applies
+whichever command is newest at its tick, and a command that arrives a period late leaves the
+previous one applied, which the answering command does not show. The last sample, and a
+sample whose next one carries no applied value, keep the command rule. Bags without the
+stream (lockstep plant_node bags, where the command rule is exact) use the command rule
+throughout.
 
 Segments are the runs of consecutive periods: a missed period (k_i > k_{i-1} + 1), a sample
 without a finite value, a position step its velocities do not explain (a gap the stamps
